@@ -1,0 +1,482 @@
+"""Hierarchical ballistic cluster-cluster aggregation (BCCA) and the ``Aggregate`` container.
+
+Algorithm (model_spec E, after Mukai et al. 1992 and Okuzumi et al. 2009; REF ``SimLib::hitAndStick``):
+
+1. start from N = 2**k free monomers of radius r0;
+2. at level l, pair the 2**(k-l) clusters of 2**l monomers at random;
+3. rotate each cluster of a pair by an independent uniform random rotation about its centre of mass;
+4. draw an isotropic direction e and an impact parameter b uniform over the disk perpendicular to e of
+   radius b_max = rho1 + rho2 + 2 r0 (rho_k = largest monomer distance from cluster k's centre of mass);
+   cluster 2 starts at c1 + b - D e with D large;
+5. move cluster 2 along +e until the first monomer pair touches: for every pair (p in 1, q in 2),
+   w = x_q - x_p, the travel s solves |w + s e| = 2 r0, smallest root
+   ``s = -(w.e) - sqrt(4 r0^2 - h^2)``, h^2 = |w|^2 - (w.e)^2; the travel is the minimum over pairs.
+   If no pair can touch (h >= 2 r0 for all pairs), redraw e and b;
+6. stick rigidly: exactly one new contact, at d = 2 r0.
+
+The touch search works in the frame (t, u, v) = (x.e, x.e1, x.e2). Only pairs whose projections onto the
+plane perpendicular to e are closer than 2 r0 can touch, so cluster 1's projections go into a 2-D spatial
+hash with cells of side 2 r0 and each monomer of cluster 2 visits the 3 x 3 cells around its own
+projection: O(n1 + n2) per try instead of O(n1 n2). The distance D drops out (only s - D is needed).
+
+Monomer order encodes the hierarchy: every aligned block ``[j 2**l, (j+1) 2**l)`` of the final
+``positions`` is one level-l sub-cluster (a BCCA of 2**l monomers in its own right). The contacts are stored in
+formation order, level by level: contacts ``[N - N/2**l, N - N/2**(l+1))`` were made at level l.
+
+Everything random comes from ``Generator.random()`` (uniform doubles), which numba and numpy draw
+identically from the same bit generator, so an aggregate is a pure function of its seed, with or without JIT.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import attrs
+import numpy as np
+from numba import njit
+
+__all__ = ["Aggregate", "BCCA", "generate_bcca"]
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Aggregate container
+# --------------------------------------------------------------------------------------------------------------
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, copy=True)
+    a.setflags(write=False)
+    return a
+
+
+def _positions_converter(x) -> np.ndarray:
+    return _readonly(np.asarray(x, dtype=np.float64))
+
+
+def _contacts_converter(c) -> np.ndarray:
+    c = np.asarray(c)
+    if c.size == 0:
+        c = c.reshape(0, 2)
+    return _readonly(c.astype(np.int64))
+
+
+def _check_positions(inst, attribute, value):
+    if value.ndim != 2 or value.shape[1] != 3:
+        raise ValueError(f"positions must have shape (N, 3), got {value.shape}")
+    if not np.all(np.isfinite(value)):
+        raise ValueError("positions must be finite")
+
+
+def _check_contacts(inst, attribute, value):
+    if value.ndim != 2 or value.shape[1] != 2:
+        raise ValueError(f"contacts must have shape (M, 2), got {value.shape}")
+    n = inst.positions.shape[0]
+    if value.size and (value.min() < 0 or value.max() >= n):
+        raise ValueError(f"contacts index out of range [0, {n})")
+
+
+def _positive_length(inst, attribute, value):
+    if not (math.isfinite(value) and value > 0.0):
+        raise ValueError(f"{attribute.name} must be a finite length > 0 m, got {value!r}")
+
+
+def _length_converter(value) -> float:
+    """Accept a float in metres or a string such as '0.1um' (parsed by :func:`io.parse_length`)."""
+    if isinstance(value, str):
+        from .io import parse_length
+
+        return parse_length(value)
+    return float(value)
+
+
+@attrs.frozen(eq=False)
+class Aggregate:
+    """A rigid aggregate of identical spherical monomers, as built by hit-and-stick.
+
+    Attributes
+    ----------
+    positions : (N, 3) float64, metres, centred at the centre of mass; read-only.
+    radius : monomer radius r0 in metres.
+    contacts : (M, 2) int64 index pairs at first touch (d = 2 r0, delta = 0); M = N - 1 for a BCCA/BPCA tree.
+    seed : the integer seed of ``numpy.random.default_rng`` that reproduces the aggregate (None if unknown).
+    method : "bcca", "bpca" or a free label for imported data.
+    material : material name, metadata only.
+    """
+
+    positions: np.ndarray = attrs.field(converter=_positions_converter, validator=_check_positions)
+    radius: float = attrs.field(converter=_length_converter, validator=_positive_length)
+    contacts: np.ndarray = attrs.field(converter=_contacts_converter, validator=_check_contacts)
+    seed: Optional[int] = attrs.field(default=None)
+    method: str = attrs.field(default="unknown", converter=str)
+    material: Optional[str] = attrs.field(default=None)
+
+    @property
+    def n(self) -> int:
+        """Number of monomers N."""
+        return int(self.positions.shape[0])
+
+    @property
+    def hierarchical(self) -> bool:
+        """True when aligned blocks of 2**l monomers are the level-l sub-clusters (BCCA order)."""
+        n = self.n
+        return self.method == "bcca" and n > 0 and (n & (n - 1)) == 0
+
+    def __repr__(self) -> str:
+        return (
+            f"Aggregate(method={self.method!r}, n={self.n}, radius={self.radius:.4g} m, "
+            f"contacts={len(self.contacts)}, seed={self.seed}, material={self.material!r})"
+        )
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Small numba kernels shared with bpca.py
+# --------------------------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def random_rotation(rng):
+    """Uniform random rotation matrix from three uniforms (Shoemake 1992, 'Uniform random rotations')."""
+    u1 = rng.random()
+    u2 = rng.random()
+    u3 = rng.random()
+    a = math.sqrt(1.0 - u1)
+    b = math.sqrt(u1)
+    x = a * math.sin(2.0 * math.pi * u2)
+    y = a * math.cos(2.0 * math.pi * u2)
+    z = b * math.sin(2.0 * math.pi * u3)
+    w = b * math.cos(2.0 * math.pi * u3)
+    r = np.empty((3, 3))
+    r[0, 0] = 1.0 - 2.0 * (y * y + z * z)
+    r[0, 1] = 2.0 * (x * y - z * w)
+    r[0, 2] = 2.0 * (x * z + y * w)
+    r[1, 0] = 2.0 * (x * y + z * w)
+    r[1, 1] = 1.0 - 2.0 * (x * x + z * z)
+    r[1, 2] = 2.0 * (y * z - x * w)
+    r[2, 0] = 2.0 * (x * z - y * w)
+    r[2, 1] = 2.0 * (y * z + x * w)
+    r[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+    return r
+
+
+@njit(cache=True)
+def random_direction(rng):
+    """Isotropic unit vector (Archimedes: z uniform in [-1, 1], azimuth uniform)."""
+    z = 2.0 * rng.random() - 1.0
+    phi = 2.0 * math.pi * rng.random()
+    s = math.sqrt(max(0.0, 1.0 - z * z))
+    e = np.empty(3)
+    e[0] = s * math.cos(phi)
+    e[1] = s * math.sin(phi)
+    e[2] = z
+    return e
+
+
+@njit(cache=True)
+def orthonormal_basis(e):
+    """Two unit vectors e1, e2 with (e1, e2, e) right-handed and orthonormal."""
+    # cross with the axis least aligned with e, for conditioning
+    ax = np.zeros(3)
+    k = 0
+    if abs(e[1]) < abs(e[k]):
+        k = 1
+    if abs(e[2]) < abs(e[k]):
+        k = 2
+    ax[k] = 1.0
+    e1 = np.empty(3)
+    e1[0] = ax[1] * e[2] - ax[2] * e[1]
+    e1[1] = ax[2] * e[0] - ax[0] * e[2]
+    e1[2] = ax[0] * e[1] - ax[1] * e[0]
+    nrm = math.sqrt(e1[0] ** 2 + e1[1] ** 2 + e1[2] ** 2)
+    e1 /= nrm
+    e2 = np.empty(3)
+    e2[0] = e[1] * e1[2] - e[2] * e1[1]
+    e2[1] = e[2] * e1[0] - e[0] * e1[2]
+    e2[2] = e[0] * e1[1] - e[1] * e1[0]
+    return e1, e2
+
+
+@njit(cache=True)
+def random_impact(rng, b_max):
+    """Polar coordinates of a point uniform over the disk of radius b_max: (b cos a, b sin a)."""
+    rb = b_max * math.sqrt(rng.random())
+    ang = 2.0 * math.pi * rng.random()
+    return rb * math.cos(ang), rb * math.sin(ang)
+
+
+@njit(cache=True)
+def snap_to_contact(pos, start, stop, p, q, dist):
+    """Translate rows [start, stop) of ``pos`` (the moving body, containing q) along the p-q line so that
+    |x_q - x_p| = dist to round-off. The travel root is exact only to round-off; this Newton step along the
+    pair direction (well conditioned even for grazing hits) removes the residual.
+    """
+    for _ in range(3):
+        w0 = pos[q, 0] - pos[p, 0]
+        w1 = pos[q, 1] - pos[p, 1]
+        w2 = pos[q, 2] - pos[p, 2]
+        d = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+        err = dist - d
+        if abs(err) <= 2.0e-16 * dist:
+            break
+        f = err / d
+        for i in range(start, stop):
+            pos[i, 0] += f * w0
+            pos[i, 1] += f * w1
+            pos[i, 2] += f * w2
+
+
+@njit(cache=True)
+def _hash2(ix, iy, mask):
+    # large odd multipliers (Teschner et al. 2003 spatial hashing); collisions only add candidates
+    return ((ix * 73856093) ^ (iy * 19349663)) & mask
+
+
+# --------------------------------------------------------------------------------------------------------------
+# BCCA kernels (unit monomer radius inside; the caller scales to metres)
+# --------------------------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _rotate_block(pos, start, stop, rot):
+    for i in range(start, stop):
+        x = pos[i, 0]
+        y = pos[i, 1]
+        z = pos[i, 2]
+        pos[i, 0] = rot[0, 0] * x + rot[0, 1] * y + rot[0, 2] * z
+        pos[i, 1] = rot[1, 0] * x + rot[1, 1] * y + rot[1, 2] * z
+        pos[i, 2] = rot[2, 0] * x + rot[2, 1] * y + rot[2, 2] * z
+
+
+@njit(cache=True)
+def _max_radius(pos, start, stop):
+    r2 = 0.0
+    for i in range(start, stop):
+        d2 = pos[i, 0] ** 2 + pos[i, 1] ** 2 + pos[i, 2] ** 2
+        if d2 > r2:
+            r2 = d2
+    return math.sqrt(r2)
+
+
+@njit(cache=True)
+def _touch_travel(pos, a, m, e, e1, e2, bu, bv, sep, tp, up, vp, cell_start, fill, cell_items, mask):
+    """First-touch travel of block [a+m, a+2m) moving along +e past block [a, a+m).
+
+    Returns (sigma, p, q) with sigma = s - D the travel relative to the start plane (inf on a miss).
+    The 2-D hash of block 1's projections is built here in the (e1, e2) plane, cell side = sep = 2 r0.
+    """
+    nb = mask + 1
+    inv_h = 1.0 / sep
+    # projections of cluster 1
+    for i in range(m):
+        x = pos[a + i, 0]
+        y = pos[a + i, 1]
+        z = pos[a + i, 2]
+        tp[i] = x * e[0] + y * e[1] + z * e[2]
+        up[i] = x * e1[0] + y * e1[1] + z * e1[2]
+        vp[i] = x * e2[0] + y * e2[1] + z * e2[2]
+    # counting sort into hash buckets (CSR)
+    for k in range(nb + 1):
+        cell_start[k] = 0
+    for i in range(m):
+        h = _hash2(int(math.floor(up[i] * inv_h)), int(math.floor(vp[i] * inv_h)), mask)
+        cell_start[h + 1] += 1
+    for k in range(nb):
+        cell_start[k + 1] += cell_start[k]
+    for k in range(nb):
+        fill[k] = cell_start[k]
+    for i in range(m):
+        h = _hash2(int(math.floor(up[i] * inv_h)), int(math.floor(vp[i] * inv_h)), mask)
+        cell_items[fill[h]] = i
+        fill[h] += 1
+
+    sep2 = sep * sep
+    best = np.inf
+    bp = -1
+    bq = -1
+    b0 = a + m
+    for j in range(m):
+        x = pos[b0 + j, 0]
+        y = pos[b0 + j, 1]
+        z = pos[b0 + j, 2]
+        tq = x * e[0] + y * e[1] + z * e[2]
+        uq = x * e1[0] + y * e1[1] + z * e1[2] + bu
+        vq = x * e2[0] + y * e2[1] + z * e2[2] + bv
+        cx = int(math.floor(uq * inv_h))
+        cy = int(math.floor(vq * inv_h))
+        for dx in range(-1, 2):
+            for dy in range(-1, 2):
+                h = _hash2(cx + dx, cy + dy, mask)
+                for kk in range(cell_start[h], cell_start[h + 1]):
+                    i = cell_items[kk]
+                    du = uq - up[i]
+                    dv = vq - vp[i]
+                    h2 = du * du + dv * dv
+                    if h2 < sep2:
+                        # w.e = (tq - D) - tp; s = -(w.e) - sqrt(sep^2 - h^2); sigma = s - D
+                        sig = tp[i] - tq - math.sqrt(sep2 - h2)
+                        if sig < best:
+                            best = sig
+                            bp = a + i
+                            bq = b0 + j
+    return best, bp, bq
+
+
+@njit(cache=True)
+def _bcca_kernel(k, rng):
+    """Hierarchical BCCA of 2**k monomers of unit radius. Returns (positions, contacts, tries)."""
+    n = 1 << k
+    sep = 2.0
+    pos = np.zeros((n, 3))
+    buf = np.empty((n, 3))
+    label = np.arange(n)
+    lbuf = np.empty(n, dtype=np.int64)
+    contacts = np.empty((max(n - 1, 0), 2), dtype=np.int64)
+    half = max(n // 2, 1)
+    tp = np.empty(half)
+    up = np.empty(half)
+    vp = np.empty(half)
+    cell_items = np.empty(half, dtype=np.int64)
+    cell_start = np.empty(2 * half + 2, dtype=np.int64)
+    fill = np.empty(2 * half + 1, dtype=np.int64)
+    nc = 0
+    tries = 0
+    for level in range(k):
+        m = 1 << level
+        ncl = n >> level
+        # random pairing = random order of the blocks, then neighbours (2c, 2c+1) pair up
+        order = np.arange(ncl)
+        for i in range(ncl - 1, 0, -1):
+            j = int(rng.random() * (i + 1))
+            t = order[i]
+            order[i] = order[j]
+            order[j] = t
+        for c in range(ncl):
+            src = order[c] * m
+            dst = c * m
+            for i in range(m):
+                buf[dst + i, 0] = pos[src + i, 0]
+                buf[dst + i, 1] = pos[src + i, 1]
+                buf[dst + i, 2] = pos[src + i, 2]
+                lbuf[dst + i] = label[src + i]
+        pos, buf = buf, pos
+        label, lbuf = lbuf, label
+        # hash table size: a power of two >= 2m keeps buckets short
+        nb = 1
+        while nb < 2 * m:
+            nb *= 2
+        mask = nb - 1
+        for c in range(ncl // 2):
+            a = 2 * c * m
+            _rotate_block(pos, a, a + m, random_rotation(rng))
+            _rotate_block(pos, a + m, a + 2 * m, random_rotation(rng))
+            b_max = _max_radius(pos, a, a + m) + _max_radius(pos, a + m, a + 2 * m) + sep
+            while True:
+                tries += 1
+                e = random_direction(rng)
+                e1, e2 = orthonormal_basis(e)
+                bu, bv = random_impact(rng, b_max)
+                sig, p, q = _touch_travel(
+                    pos, a, m, e, e1, e2, bu, bv, sep, tp, up, vp, cell_start, fill, cell_items, mask
+                )
+                if p >= 0:
+                    break
+            # place cluster 2: centre at c1 + b + sigma e (c1 = origin)
+            s0 = bu * e1[0] + bv * e2[0] + sig * e[0]
+            s1 = bu * e1[1] + bv * e2[1] + sig * e[1]
+            s2 = bu * e1[2] + bv * e2[2] + sig * e[2]
+            for i in range(a + m, a + 2 * m):
+                pos[i, 0] += s0
+                pos[i, 1] += s1
+                pos[i, 2] += s2
+            snap_to_contact(pos, a + m, a + 2 * m, p, q, sep)
+            contacts[nc, 0] = label[p]
+            contacts[nc, 1] = label[q]
+            nc += 1
+            # re-centre the merged cluster on its centre of mass (rotations are about the c.o.m.)
+            cx = 0.0
+            cy = 0.0
+            cz = 0.0
+            for i in range(a, a + 2 * m):
+                cx += pos[i, 0]
+                cy += pos[i, 1]
+                cz += pos[i, 2]
+            inv = 1.0 / (2 * m)
+            cx *= inv
+            cy *= inv
+            cz *= inv
+            for i in range(a, a + 2 * m):
+                pos[i, 0] -= cx
+                pos[i, 1] -= cy
+                pos[i, 2] -= cz
+    # contacts were recorded by monomer label; translate to final slots
+    slot = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        slot[label[i]] = i
+    for c in range(nc):
+        i = slot[contacts[c, 0]]
+        j = slot[contacts[c, 1]]
+        contacts[c, 0] = min(i, j)
+        contacts[c, 1] = max(i, j)
+    return pos, contacts, tries
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Public API
+# --------------------------------------------------------------------------------------------------------------
+
+
+def _check_power_of_two(inst, attribute, value):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"n must be an integer, got {type(value).__name__}")
+    if value < 2 or (int(value) & (int(value) - 1)) != 0:
+        raise ValueError(
+            f"n must be a power of two, n = 2**k with k >= 1 (2, 4, ..., 1024, 4096, 16384, 65536, ...); "
+            f"got n={value}. Hierarchical BCCA pairs equal clusters at every level; use generate_bpca for other N."
+        )
+
+
+def _check_seed(seed) -> int:
+    if seed is None:
+        # fresh entropy, but recorded, so the aggregate stays reproducible from its .seed
+        return int(np.random.SeedSequence().entropy)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
+    return int(seed)
+
+
+@attrs.frozen
+class BCCA:
+    """Parameters of a hierarchical BCCA (model_spec E).
+
+    Parameters
+    ----------
+    n : number of monomers, a power of two 2**k (k >= 1).
+    radius : monomer radius r0 in metres (float) or a length string such as "0.1um".
+    material : material name, carried as metadata.
+    """
+
+    n: int = attrs.field(validator=_check_power_of_two)
+    radius: float = attrs.field(converter=_length_converter, validator=_positive_length)
+    material: Optional[str] = attrs.field(default=None)
+
+    def generate(self, seed: Optional[int]) -> Aggregate:
+        """Build one aggregate from ``numpy.random.default_rng(seed)``."""
+        seed = _check_seed(seed)
+        rng = np.random.default_rng(seed)
+        k = int(self.n).bit_length() - 1
+        pos, contacts, _ = _bcca_kernel(k, rng)
+        pos *= self.radius
+        pos -= pos.mean(axis=0)
+        return Aggregate(
+            positions=pos, radius=self.radius, contacts=contacts, seed=seed, method="bcca", material=self.material
+        )
+
+
+def generate_bcca(n: int, radius, seed: Optional[int] = None, material: Optional[str] = None) -> Aggregate:
+    """Hierarchical BCCA of ``n = 2**k`` monomers of radius ``radius`` (m, or e.g. "0.1um").
+
+    Same seed, same aggregate (bit for bit). See the module docstring for the algorithm and the ordering
+    of monomers and contacts (aligned blocks of 2**l monomers are the level-l sub-clusters).
+    """
+    return BCCA(n=n, radius=radius, material=material).generate(seed)
+
