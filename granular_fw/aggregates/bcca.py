@@ -438,7 +438,7 @@ def _check_power_of_two(inst, attribute, value):
 def _check_seed(seed) -> int:
     if seed is None:
         # fresh entropy, but recorded, so the aggregate stays reproducible from its .seed
-        return int(np.random.SeedSequence().entropy)
+        return int(np.random.SeedSequence().generate_state(1, np.uint32)[0])
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
     return int(seed)

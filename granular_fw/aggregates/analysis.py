@@ -1,0 +1,474 @@
+"""Structure analysis of aggregates and contact networks.
+
+* radius of gyration, R_g^2 = <|x - x_cm|^2> over monomer centres (model_spec E);
+* fractal dimension D and prefactor k0 of N = k0 (R_g/r0)^D, fitted as ln N = ln k0 + D <ln(R_g/r0)>_N, i.e.
+  ln N regressed on the mean of ln(R_g/r0) over all clusters of size N (Mukai et al. 1992; Okuzumi et al. 2009).
+  Regressing one point per cluster with R_g on the abscissa would put the scatter of R_g into the slope and
+  bias D low (the issue quotes 1.74 against 1.89-1.94);
+* N(r < r_in), the number of monomers within r_in of a monomer averaged over all monomers, periodic images
+  included when a box is given (Tatsuuma et al. 2019, Eq. 32 and Fig. 10);
+* coordination numbers and their distribution;
+* percolation of a periodic contact network by image shifts (model_spec F.6).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Dict, Iterable, Optional, Sequence, Tuple, Union
+
+import attrs
+import numpy as np
+from numba import njit
+
+from .bcca import Aggregate
+
+__all__ = [
+    "radius_of_gyration",
+    "subcluster_radii_of_gyration",
+    "cluster_size_samples",
+    "FractalFit",
+    "fit_fractal_dimension",
+    "fractal_fit",
+    "mass_radius_dimension",
+    "neighbour_counts",
+    "power_law_slope",
+    "coordination_numbers",
+    "coordination_distribution",
+    "minimum_image_shifts",
+    "network_images",
+    "spanning_axes",
+    "percolates",
+    "unwrap_positions",
+]
+
+ArrayLike = Union[np.ndarray, Sequence]
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Radius of gyration and fractal dimension
+# --------------------------------------------------------------------------------------------------------------
+
+
+def radius_of_gyration(positions: ArrayLike) -> float:
+    """R_g = sqrt(<|x - x_cm|^2>) of the monomer centres (same unit as ``positions``)."""
+    x = np.asarray(positions, dtype=np.float64)
+    d = x - x.mean(axis=0)
+    return float(np.sqrt(np.einsum("ij,ij->", d, d) / len(x)))
+
+
+def subcluster_radii_of_gyration(positions: ArrayLike, sizes: Optional[Iterable[int]] = None) -> Dict[int, np.ndarray]:
+    """R_g of every aligned block of ``m`` monomers, for each ``m`` in ``sizes`` (powers of two).
+
+    For a BCCA from :func:`generate_bcca` the aligned blocks of 2**l monomers are exactly the level-l
+    sub-clusters, each an independent BCCA of 2**l monomers, so this yields the whole hierarchy at once.
+    Default sizes: 2, 4, ..., N.
+    """
+    x = np.asarray(positions, dtype=np.float64)
+    n = len(x)
+    if n < 1 or n & (n - 1):
+        raise ValueError(f"sub-cluster levels need N = 2**k monomers, got N={n}")
+    if sizes is None:
+        sizes = [1 << level for level in range(1, n.bit_length())]
+    out = {}
+    for m in sizes:
+        m = int(m)
+        if m < 1 or m > n or m & (m - 1):
+            raise ValueError(f"sub-cluster size must be a power of two in [1, {n}], got {m}")
+        b = x.reshape(n // m, m, 3)
+        d = b - b.mean(axis=1, keepdims=True)
+        out[m] = np.sqrt(np.einsum("bij,bij->b", d, d) / m)
+    return out
+
+
+def cluster_size_samples(agg: Aggregate, hierarchy: bool = True) -> Dict[int, np.ndarray]:
+    """ln(R_g/r0) samples by cluster size N: the whole aggregate, plus every sub-cluster when the
+    aggregate is hierarchical (BCCA order) and ``hierarchy`` is true."""
+    if hierarchy and agg.hierarchical:
+        rg = subcluster_radii_of_gyration(agg.positions)
+    else:
+        rg = {agg.n: np.array([radius_of_gyration(agg.positions)])}
+    return {m: np.log(v / agg.radius) for m, v in rg.items()}
+
+
+@attrs.frozen(eq=False)
+class FractalFit:
+    """Result of the fit ln N = ln k0 + D <ln(R_g/r0)>.
+
+    ``D_err`` and ``k0_err`` are ordinary least-squares standard errors from the residuals of the fit over
+    the sizes (k0_err = k0 * se(ln k0)); ``D_boot_err``/``k0_boot_err`` are bootstrap standard errors over the
+    aggregates (seeds) when requested, nan otherwise. ``local_D[j]`` is the slope between sizes j and j+1.
+    """
+
+    D: float
+    D_err: float
+    k0: float
+    k0_err: float
+    sizes: np.ndarray
+    mean_log_rg: np.ndarray
+    sem_log_rg: np.ndarray
+    n_samples: np.ndarray
+    local_D: np.ndarray
+    n_aggregates: int = 0
+    weighted: bool = False
+    D_boot_err: float = math.nan
+    k0_boot_err: float = math.nan
+
+    @property
+    def n_min(self) -> int:
+        return int(self.sizes[0])
+
+    @property
+    def n_max(self) -> int:
+        return int(self.sizes[-1])
+
+    def __str__(self) -> str:
+        err = self.D_err if math.isnan(self.D_boot_err) else self.D_boot_err
+        kerr = self.k0_err if math.isnan(self.k0_boot_err) else self.k0_boot_err
+        how = ("WLS" if self.weighted else "OLS") if math.isnan(self.D_boot_err) else "bootstrap over aggregates"
+        return (
+            f"D = {self.D:.3f} +/- {err:.3f}, k0 = {self.k0:.3f} +/- {kerr:.3f} ({how} errors; "
+            f"N = {self.n_min} ... {self.n_max}, {len(self.sizes)} sizes"
+            + (f", {self.n_aggregates} aggregates" if self.n_aggregates else "")
+            + ")"
+        )
+
+
+def fit_fractal_dimension(sizes: ArrayLike, log_rg_samples: Sequence[ArrayLike], weighted: bool = False) -> FractalFit:
+    """Fit N = k0 (R_g/r0)^D from samples of ln(R_g/r0) at each cluster size.
+
+    Parameters
+    ----------
+    sizes : (L,) cluster sizes N_j (L >= 2, increasing).
+    log_rg_samples : L arrays; entry j holds ln(R_g/r0) of every cluster of size N_j (all seeds, all
+        sub-clusters).
+
+    weighted : weight size j by its number of clusters n_j (the precision of x_j if every cluster scatters
+        alike). Default False: ordinary least squares, one point per size, as in the literature. Weighting
+        helps a single aggregate, whose top levels hold only 1, 2, 4 clusters.
+
+    The regression is ln N_j = ln k0 + D x_j with x_j = mean ln(R_g/r0) at N_j.
+    """
+    sizes = np.asarray(sizes, dtype=np.float64)
+    if sizes.ndim != 1 or len(sizes) < 2 or len(log_rg_samples) != len(sizes):
+        raise ValueError("need at least two sizes and one sample array per size")
+    order = np.argsort(sizes)
+    sizes = sizes[order]
+    samples = [np.asarray(log_rg_samples[j], dtype=np.float64).ravel() for j in order]
+    if any(len(s) == 0 for s in samples):
+        raise ValueError("every size needs at least one sample")
+    x = np.array([s.mean() for s in samples])
+    sem = np.array([s.std(ddof=1) / math.sqrt(len(s)) if len(s) > 1 else math.nan for s in samples])
+    y = np.log(sizes)
+    counts = np.array([len(s) for s in samples])
+    D, lnk0, D_err, lnk0_err = _ols(x, y, counts if weighted else None)
+    local = np.diff(y) / np.diff(x)
+    k0 = math.exp(lnk0)
+    return FractalFit(
+        D=D,
+        D_err=D_err,
+        k0=k0,
+        k0_err=k0 * lnk0_err,
+        sizes=sizes.astype(np.int64),
+        mean_log_rg=x,
+        sem_log_rg=sem,
+        n_samples=counts,
+        weighted=weighted,
+        local_D=local,
+    )
+
+
+def _ols(x: np.ndarray, y: np.ndarray, w: Optional[np.ndarray] = None) -> Tuple[float, float, float, float]:
+    """Slope b, intercept a and their standard errors of y = a + b x by (weighted) least squares.
+
+    Weights w_j are relative (inverse variances up to a common factor, estimated from the residuals:
+    s^2 = sum w r^2 / (n - 2)); nan errors for two points.
+    """
+    n = len(x)
+    w = np.ones(n) if w is None else np.asarray(w, dtype=np.float64)
+    sw = w.sum()
+    xm = float((w * x).sum() / sw)
+    ym = float((w * y).sum() / sw)
+    sxx = float((w * (x - xm) ** 2).sum())
+    b = float((w * (x - xm) * (y - ym)).sum() / sxx)
+    a = ym - b * xm
+    if n > 2:
+        s2 = float((w * (y - a - b * x) ** 2).sum() / (n - 2))
+        return b, a, math.sqrt(s2 / sxx), math.sqrt(s2 * (1.0 / sw + xm * xm / sxx))
+    return b, a, math.nan, math.nan
+
+
+def fractal_fit(
+    aggregates: Union[Aggregate, Sequence[Aggregate]],
+    n_min: int = 256,
+    n_max: Optional[int] = None,
+    n_bootstrap: int = 0,
+    seed: int = 0,
+    weighted: bool = False,
+) -> FractalFit:
+    """D and k0 of an ensemble of aggregates, pooling every cluster of each size N in [n_min, n_max].
+
+    Hierarchical aggregates (BCCA) contribute all their sub-clusters (levels); others contribute their
+    whole-aggregate R_g at their own N, so an ensemble of independent aggregates of several N also works.
+    ``n_bootstrap > 0`` adds bootstrap errors from resampling the aggregates (seeds) with replacement, which
+    include the seed-to-seed scatter that the OLS residuals miss. ``weighted``: see
+    :func:`fit_fractal_dimension`.
+    """
+    if isinstance(aggregates, Aggregate):
+        aggregates = [aggregates]
+    per_agg = [cluster_size_samples(a) for a in aggregates]
+    all_sizes = sorted({m for d in per_agg for m in d})
+    hi = all_sizes[-1] if n_max is None else n_max
+    sizes = [m for m in all_sizes if n_min <= m <= hi]
+    if len(sizes) < 2:
+        raise ValueError(f"need clusters of at least two sizes in [{n_min}, {hi}], have {all_sizes}")
+
+    def pooled(idx):
+        return [np.concatenate([per_agg[i][m] for i in idx if m in per_agg[i]] or [np.empty(0)]) for m in sizes]
+
+    idx = np.arange(len(per_agg))
+    fit = fit_fractal_dimension(sizes, pooled(idx), weighted)
+    fit = attrs.evolve(fit, n_aggregates=len(per_agg))
+    if n_bootstrap > 0 and len(per_agg) > 1:
+        rng = np.random.default_rng(seed)
+        ds, ks = [], []
+        for _ in range(n_bootstrap):
+            samp = pooled(rng.integers(0, len(per_agg), len(per_agg)))
+            if any(len(s) == 0 for s in samp):
+                continue
+            f = fit_fractal_dimension(sizes, samp, weighted)
+            ds.append(f.D)
+            ks.append(f.k0)
+        fit = attrs.evolve(fit, D_boot_err=float(np.std(ds, ddof=1)), k0_boot_err=float(np.std(ks, ddof=1)))
+    return fit
+
+
+def mass_radius_dimension(
+    positions: ArrayLike, radius: float, r_min: Optional[float] = None, r_max: Optional[float] = None
+) -> Tuple[float, float]:
+    """Mass-radius dimension around the centre of mass: slope of ln N(<r) against ln r.
+
+    N(<r) counts monomer centres within r of the centre of mass; the fit runs over r in [r_min, r_max],
+    default [4 r0, R_g]. Returns (D, prefactor) with N(<r) = prefactor (r/r0)^D. Used for aggregates
+    without a stored hierarchy (e.g. BPCA), where the sub-cluster method does not apply.
+    """
+    x = np.asarray(positions, dtype=np.float64)
+    d = np.sort(np.linalg.norm(x - x.mean(axis=0), axis=1)) / radius
+    lo = 4.0 if r_min is None else r_min / radius
+    hi = radius_of_gyration(x) / radius if r_max is None else r_max / radius
+    if not hi > lo:
+        raise ValueError(f"mass-radius range is empty: r_min = {lo} r0, r_max = {hi} r0")
+    r = np.geomspace(lo, hi, 16)
+    counts = np.searchsorted(d, r, side="left").astype(np.float64)
+    ok = counts > 0
+    if ok.sum() < 2:
+        raise ValueError("too few monomers inside the mass-radius range")
+    D, lnk, _, _ = _ols(np.log(r[ok]), np.log(counts[ok]))
+    return D, math.exp(lnk)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# N(r < r_in) (T19 Fig. 10)
+# --------------------------------------------------------------------------------------------------------------
+
+
+def _box_array(box_lengths) -> np.ndarray:
+    box = np.asarray(box_lengths, dtype=np.float64).reshape(3)
+    if np.any(~(box > 0)):
+        raise ValueError(f"box_lengths must be > 0 (np.inf for an open axis), got {box}")
+    return box
+
+
+def neighbour_counts(
+    positions: ArrayLike, r_in: ArrayLike, box_lengths: Optional[ArrayLike] = None, max_points: int = 50_000_000
+) -> np.ndarray:
+    """Mean number of monomers with centre distance < r_in around a monomer, for each r_in.
+
+    N(r < r_in) = (1/N) sum_i #{j, image k : |x_j + k L - x_i| < r_in}, the monomer i itself included
+    (so N -> 1 for r_in -> 0+). With ``box_lengths`` (3,) (np.inf = open axis), all periodic images within
+    r_in count, as in Tatsuuma et al. 2019 Sec. 3.4: a dual-tree pair count (scipy cKDTree) between the monomers
+    and enough tiled images, ceil(r_in/L) per side.
+    """
+    from scipy.spatial import cKDTree
+
+    x = np.asarray(positions, dtype=np.float64)
+    r = np.atleast_1d(np.asarray(r_in, dtype=np.float64))
+    n = len(x)
+    # strict '<': cKDTree counts d <= r
+    rq = np.nextafter(r, 0.0)
+    if box_lengths is None:
+        tree = cKDTree(x)
+        return tree.count_neighbors(tree, rq).astype(np.float64) / n
+    box = _box_array(box_lengths)
+    periodic = np.isfinite(box)
+    xw = x.copy()
+    xw[:, periodic] = np.mod(xw[:, periodic], box[periodic])
+    reach = np.where(periodic, np.ceil(r.max() / np.where(periodic, box, 1.0)), 0).astype(int)
+    if np.prod(2 * reach + 1) * n > max_points:
+        raise ValueError(f"r_in up to {r.max():.3g} needs {np.prod(2 * reach + 1)} images per monomer; too many")
+    shifts = np.stack(
+        np.meshgrid(*[np.arange(-k, k + 1) for k in reach], indexing="ij"), axis=-1
+    ).reshape(-1, 3) * np.where(periodic, box, 0.0)
+    tiled = (xw[None, :, :] + shifts[:, None, :]).reshape(-1, 3)
+    return cKDTree(xw).count_neighbors(cKDTree(tiled), rq).astype(np.float64) / n
+
+
+def power_law_slope(x: ArrayLike, y: ArrayLike, x_min: float = -np.inf, x_max: float = np.inf) -> float:
+    """Least-squares slope of ln y against ln x over x_min <= x <= x_max."""
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    sel = (x >= x_min) & (x <= x_max) & (x > 0) & (y > 0)
+    if sel.sum() < 2:
+        raise ValueError("need at least two points in range for a slope")
+    return _ols(np.log(x[sel]), np.log(y[sel]))[0]
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Coordination
+# --------------------------------------------------------------------------------------------------------------
+
+
+def coordination_numbers(n: int, contacts: ArrayLike) -> np.ndarray:
+    """Number of contacts of each of the ``n`` monomers."""
+    c = np.asarray(contacts, dtype=np.int64).reshape(-1, 2)
+    return np.bincount(c.ravel(), minlength=n)
+
+
+def coordination_distribution(n: int, contacts: ArrayLike) -> Tuple[np.ndarray, np.ndarray]:
+    """(z, fraction): the coordination numbers present and the fraction of monomers with each.
+    A tree of N monomers has mean z = 2(N - 1)/N."""
+    counts = np.bincount(coordination_numbers(n, contacts))
+    z = np.nonzero(counts)[0]
+    return z, counts[z] / float(n)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Percolation of a periodic contact network (model_spec F.6)
+# --------------------------------------------------------------------------------------------------------------
+
+
+def minimum_image_shifts(positions: ArrayLike, pairs: ArrayLike, box_lengths: ArrayLike) -> np.ndarray:
+    """Integer image shift of each bond (i, j): the s in Z^3 that makes x_j + s L - x_i the minimum image.
+
+    Convention as ``ContactState.shift``: the shift is the image of j seen from i. Open axes (L = inf) get 0.
+    """
+    x = np.asarray(positions, dtype=np.float64)
+    p = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    box = _box_array(box_lengths)
+    d = x[p[:, 1]] - x[p[:, 0]]
+    with np.errstate(invalid="ignore"):
+        s = -np.rint(d / box)
+    s[:, ~np.isfinite(box)] = 0
+    return s.astype(np.int64)
+
+
+@njit(cache=True)
+def _network_images(n, pi, pj, shift):
+    """BFS over the bond graph assigning each node an image offset (unwrapped = x + img L).
+
+    Bond (i, j, s) asks img_j = img_i + s. A bond that meets an already placed node with
+    img_i + s - img_j != 0 closes a cycle that winds around the box: the network spans those axes.
+    """
+    m = len(pi)
+    deg = np.zeros(n + 1, dtype=np.int64)
+    for c in range(m):
+        deg[pi[c] + 1] += 1
+        deg[pj[c] + 1] += 1
+    for i in range(n):
+        deg[i + 1] += deg[i]
+    nbr = np.empty(2 * m, dtype=np.int64)
+    sgn = np.empty(2 * m, dtype=np.int64)
+    bond = np.empty(2 * m, dtype=np.int64)
+    fill = deg[:n].copy()
+    for c in range(m):
+        i = pi[c]
+        j = pj[c]
+        nbr[fill[i]] = j
+        sgn[fill[i]] = 1
+        bond[fill[i]] = c
+        fill[i] += 1
+        nbr[fill[j]] = i
+        sgn[fill[j]] = -1
+        bond[fill[j]] = c
+        fill[j] += 1
+    img = np.zeros((n, 3), dtype=np.int64)
+    seen = np.zeros(n, dtype=np.bool_)
+    span = np.zeros(3, dtype=np.bool_)
+    queue = np.empty(n, dtype=np.int64)
+    for root in range(n):
+        if seen[root]:
+            continue
+        seen[root] = True
+        head = 0
+        tail = 0
+        queue[tail] = root
+        tail += 1
+        while head < tail:
+            u = queue[head]
+            head += 1
+            for k in range(deg[u], deg[u + 1]):
+                v = nbr[k]
+                c = bond[k]
+                if not seen[v]:
+                    seen[v] = True
+                    for a in range(3):
+                        img[v, a] = img[u, a] + sgn[k] * shift[c, a]
+                    queue[tail] = v
+                    tail += 1
+                else:
+                    for a in range(3):
+                        if img[u, a] + sgn[k] * shift[c, a] - img[v, a] != 0:
+                            span[a] = True
+    return img, span
+
+
+def network_images(n: int, pairs: ArrayLike, shifts: ArrayLike) -> Tuple[np.ndarray, np.ndarray]:
+    """(images (n, 3) int64, spans (3,) bool) of the bond network with explicit integer shifts (M, 3)."""
+    p = np.ascontiguousarray(np.asarray(pairs, dtype=np.int64).reshape(-1, 2))
+    s = np.ascontiguousarray(np.asarray(shifts, dtype=np.int64).reshape(-1, 3))
+    if len(s) != len(p):
+        raise ValueError(f"need one shift per bond: {len(p)} bonds, {len(s)} shifts")
+    if p.size and (p.min() < 0 or p.max() >= n):
+        raise ValueError(f"bond index out of range [0, {n})")
+    return _network_images(int(n), np.ascontiguousarray(p[:, 0]), np.ascontiguousarray(p[:, 1]), s)
+
+
+def spanning_axes(
+    positions: ArrayLike, contacts: ArrayLike, box_lengths: ArrayLike, shifts: Optional[ArrayLike] = None
+) -> Tuple[bool, bool, bool]:
+    """Per axis, whether the periodic contact network spans the box (wraps around it).
+
+    Each bond (i, j) carries an integer image shift s (``shifts``, or the minimum image from ``positions``).
+    A BFS assigns unwrapped positions; a bond that closes a cycle with a non-zero net image shift along an axis
+    means an infinite connected path along that axis (model_spec F.6). An isolated cluster spans nothing; a
+    periodic chain along x spans x only. Open axes (L = inf) never span.
+    """
+    x = np.asarray(positions, dtype=np.float64)
+    if shifts is None:
+        shifts = minimum_image_shifts(x, contacts, box_lengths)
+    _, span = network_images(len(x), contacts, shifts)
+    return bool(span[0]), bool(span[1]), bool(span[2])
+
+
+def percolates(
+    positions: ArrayLike,
+    pairs: ArrayLike,
+    box_lengths: ArrayLike,
+    axes: Iterable[int] = (0, 1, 2),
+    shifts: Optional[ArrayLike] = None,
+) -> bool:
+    """True when the contact network spans the periodic box along every axis in ``axes`` (default all three;
+    stretching along x needs at least ``axes=(0,)``). See :func:`spanning_axes`."""
+    span = spanning_axes(positions, pairs, box_lengths, shifts)
+    return all(span[a] for a in axes)
+
+
+def unwrap_positions(
+    positions: ArrayLike, pairs: ArrayLike, box_lengths: ArrayLike, shifts: Optional[ArrayLike] = None
+) -> np.ndarray:
+    """Positions made continuous along the bonds (x + img L from the BFS), e.g. to draw a wrapped cluster."""
+    x = np.asarray(positions, dtype=np.float64)
+    box = _box_array(box_lengths)
+    if shifts is None:
+        shifts = minimum_image_shifts(x, pairs, box)
+    img, _ = network_images(len(x), pairs, shifts)
+    return x + img * np.where(np.isfinite(box), box, 0.0)

@@ -1,0 +1,175 @@
+"""Writers for viewers, numpy only: extended XYZ (OVITO, ASE), LAMMPS text dump (OVITO, LAMMPS tools) and
+VTK XML PolyData ``.vtp`` (ParaView: monomers as vertices with a ``radius`` point array, contacts as lines).
+
+Lengths are written in a chosen unit; defaults follow each format's habit:
+
+=========  ==============  ==========================================================================
+format     default unit    why
+=========  ==============  ==========================================================================
+extxyz     Angstrom        ASE reads extended XYZ positions as Angstrom
+dump       nm              LAMMPS dumps carry no unit; nm keeps 0.1 um monomers at readable numbers
+vtp        nm              as dump
+=========  ==============  ==========================================================================
+
+All writers are atomic (temporary file in the same folder, then ``os.replace``).
+"""
+
+from __future__ import annotations
+
+import io as _io
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from .bcca import Aggregate
+from .io import LENGTH_UNITS, atomic_path
+
+__all__ = ["write_extxyz", "write_lammps_dump", "write_vtp", "export", "FORMATS", "format_from_suffix"]
+
+FORMATS = ("extxyz", "dump", "vtp")
+_SUFFIX = {".xyz": "extxyz", ".extxyz": "extxyz", ".dump": "dump", ".lammpstrj": "dump", ".vtp": "vtp"}
+_DEFAULT_UNIT = {"extxyz": "Angstrom", "dump": "nm", "vtp": "nm"}
+
+
+def _per_metre(unit: str) -> float:
+    key = unit if unit in LENGTH_UNITS else unit.lower()
+    if key not in LENGTH_UNITS:
+        raise ValueError(f"unknown length unit {unit!r}")
+    return 10.0 ** (-LENGTH_UNITS[key])
+
+
+def _bounds(x: np.ndarray, r: float, box_lengths) -> np.ndarray:
+    """(3, 2) box bounds: the periodic box centred on the origin, or the bounding box padded by r."""
+    if box_lengths is not None:
+        box = np.asarray(box_lengths, dtype=np.float64)
+        return np.stack([-box / 2, box / 2], axis=1)
+    return np.stack([x.min(axis=0) - r, x.max(axis=0) + r], axis=1)
+
+
+def _write_text(path, text: str) -> Path:
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return path
+
+
+def write_extxyz(
+    agg: Aggregate, path, unit: str = "Angstrom", species: str = "X", box_lengths=None, comment: str = ""
+) -> Path:
+    """Extended XYZ: ``Properties=species:S:1:pos:R:3:radius:R:1:id:I:1``, a Lattice of the bounding
+    (or periodic) box, ``pbc``, and the unit and metadata as extra key=value pairs.
+
+    ``species`` must be a chemical symbol for ASE; "X" is ASE's dummy element.
+    """
+    s = _per_metre(unit)
+    x = agg.positions * s
+    lo_hi = _bounds(agg.positions, agg.radius, box_lengths) * s
+    lat = np.diag(lo_hi[:, 1] - lo_hi[:, 0])
+    pbc = "T T T" if box_lengths is not None else "F F F"
+    lattice = " ".join(f"{v:.17g}" for v in lat.ravel())
+    origin = " ".join(f"{v:.17g}" for v in lo_hi[:, 0])
+    header = (
+        f'Lattice="{lattice}" Origin="{origin}" Properties=species:S:1:pos:R:3:radius:R:1:id:I:1 pbc="{pbc}" '
+        f'length_unit={unit} method={agg.method} n={agg.n} seed={-1 if agg.seed is None else agg.seed} '
+        f'radius_m={agg.radius:.17g} material="{agg.material or "none"}"'
+    )
+    if comment:
+        header += f' comment="{comment}"'
+    buf = _io.StringIO()
+    buf.write(f"{agg.n}\n{header}\n")
+    table = np.empty(agg.n, dtype=[("x", "f8"), ("y", "f8"), ("z", "f8"), ("r", "f8"), ("i", "i8")])
+    table["x"], table["y"], table["z"] = x[:, 0], x[:, 1], x[:, 2]
+    table["r"] = agg.radius * s
+    table["i"] = np.arange(1, agg.n + 1)
+    np.savetxt(buf, table, fmt=f"{species} %.17g %.17g %.17g %.17g %d")
+    return _write_text(path, buf.getvalue())
+
+
+def write_lammps_dump(agg: Aggregate, path, unit: str = "nm", timestep: int = 0, box_lengths=None) -> Path:
+    """LAMMPS text dump, one frame: ``ITEM: ATOMS id type x y z radius`` (ids from 1, type 1).
+
+    Bounds are the bounding box padded by r0 with ``ff`` (open) flags, or the periodic box with ``pp``.
+    OVITO maps the ``radius`` column to particle radius.
+    """
+    s = _per_metre(unit)
+    lo_hi = _bounds(agg.positions, agg.radius, box_lengths) * s
+    flags = "pp pp pp" if box_lengths is not None else "ff ff ff"
+    buf = _io.StringIO()
+    buf.write(f"ITEM: TIMESTEP\n{int(timestep)}\nITEM: NUMBER OF ATOMS\n{agg.n}\n")
+    buf.write(f"ITEM: BOX BOUNDS {flags}\n")
+    for lo, hi in lo_hi:
+        buf.write(f"{lo:.17g} {hi:.17g}\n")
+    buf.write("ITEM: ATOMS id type x y z radius\n")
+    table = np.empty(agg.n, dtype=[("i", "i8"), ("t", "i8"), ("x", "f8"), ("y", "f8"), ("z", "f8"), ("r", "f8")])
+    table["i"] = np.arange(1, agg.n + 1)
+    table["t"] = 1
+    x = agg.positions * s
+    table["x"], table["y"], table["z"] = x[:, 0], x[:, 1], x[:, 2]
+    table["r"] = agg.radius * s
+    np.savetxt(buf, table, fmt="%d %d %.17g %.17g %.17g %.17g")
+    return _write_text(path, buf.getvalue())
+
+
+def _vtk_array(values: np.ndarray, name: Optional[str], vtk_type: str, ncomp: int = 1, fmt: str = "%.17g") -> str:
+    attrs_ = f'type="{vtk_type}"' + (f' Name="{name}"' if name else "")
+    if ncomp > 1:
+        attrs_ += f' NumberOfComponents="{ncomp}"'
+    buf = _io.StringIO()
+    np.savetxt(buf, np.asarray(values).reshape(-1, ncomp) if ncomp > 1 else np.asarray(values).reshape(-1, 1), fmt=fmt)
+    return f'<DataArray {attrs_} format="ascii">\n{buf.getvalue()}</DataArray>\n'
+
+
+def write_vtp(agg: Aggregate, path, unit: str = "nm") -> Path:
+    """VTK XML PolyData (ascii): points = monomer centres, one vertex per monomer, one line per contact;
+    point arrays ``radius`` (Float64) and ``id`` (Int64); cell data ``kind`` (0 vertex, 1 contact).
+    In ParaView use a Glyph filter (sphere, scale by ``radius``, factor 1) or Point Gaussian."""
+    s = _per_metre(unit)
+    n = agg.n
+    c = np.asarray(agg.contacts, dtype=np.int64).reshape(-1, 2)
+    m = len(c)
+    parts = [
+        '<?xml version="1.0"?>\n',
+        '<VTKFile type="PolyData" version="1.0" byte_order="LittleEndian" header_type="UInt64">\n',
+        "<PolyData>\n",
+        f'<Piece NumberOfPoints="{n}" NumberOfVerts="{n}" NumberOfLines="{m}" NumberOfStrips="0" NumberOfPolys="0">\n',
+        '<PointData Scalars="radius">\n',
+        _vtk_array(np.full(n, agg.radius * s), "radius", "Float64"),
+        _vtk_array(np.arange(n), "id", "Int64", fmt="%d"),
+        "</PointData>\n",
+        "<CellData>\n",
+        _vtk_array(np.concatenate([np.zeros(n, np.int64), np.ones(m, np.int64)]), "kind", "Int64", fmt="%d"),
+        "</CellData>\n",
+        "<Points>\n",
+        _vtk_array(agg.positions * s, "Points", "Float64", ncomp=3),
+        "</Points>\n",
+        "<Verts>\n",
+        _vtk_array(np.arange(n), "connectivity", "Int64", fmt="%d"),
+        _vtk_array(np.arange(1, n + 1), "offsets", "Int64", fmt="%d"),
+        "</Verts>\n",
+        "<Lines>\n",
+        _vtk_array(c.ravel(), "connectivity", "Int64", fmt="%d"),
+        _vtk_array(2 * np.arange(1, m + 1), "offsets", "Int64", fmt="%d"),
+        "</Lines>\n",
+        "</Piece>\n</PolyData>\n</VTKFile>\n",
+    ]
+    return _write_text(path, "".join(parts))
+
+
+def format_from_suffix(path) -> str:
+    """Export format implied by a file name (.xyz/.extxyz, .dump/.lammpstrj, .vtp)."""
+    suffix = Path(path).suffix.lower()
+    try:
+        return _SUFFIX[suffix]
+    except KeyError:
+        raise ValueError(f"cannot tell the export format from {str(path)!r}; use one of {sorted(_SUFFIX)}") from None
+
+
+def export(agg: Aggregate, path, fmt: Optional[str] = None, unit: Optional[str] = None) -> Path:
+    """Write ``agg`` in ``fmt`` (extxyz, dump or vtp; default from the suffix), length ``unit`` (default per format)."""
+    fmt = format_from_suffix(path) if fmt is None else fmt
+    if fmt not in FORMATS:
+        raise ValueError(f"fmt must be one of {FORMATS}, got {fmt!r}")
+    unit = _DEFAULT_UNIT[fmt] if unit is None else unit
+    writer = {"extxyz": write_extxyz, "dump": write_lammps_dump, "vtp": write_vtp}[fmt]
+    return writer(agg, path, unit=unit)
