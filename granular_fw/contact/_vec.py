@@ -1,0 +1,58 @@
+"""3-vector helpers on tuples (registers, no allocation) for the numba kernels."""
+
+import math
+
+from numba import njit
+
+
+@njit(inline="always")
+def dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@njit(inline="always")
+def cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@njit(inline="always")
+def axpy(s, a, b):
+    """s*a + b"""
+    return (s * a[0] + b[0], s * a[1] + b[1], s * a[2] + b[2])
+
+
+@njit(inline="always")
+def scale(s, a):
+    return (s * a[0], s * a[1], s * a[2])
+
+
+@njit(inline="always")
+def sub(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+@njit(inline="always")
+def add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+@njit(inline="always")
+def norm(a):
+    return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+
+
+@njit(inline="always")
+def normalize(a):
+    s = 1.0 / math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+    return (s * a[0], s * a[1], s * a[2])
+
+
+@njit(inline="always")
+def rotate(n, th):
+    """Rotate n by the rotation vector th to second order, then renormalise.
+
+    n' = n + th x n + (1/2) th x (th x n): the Taylor series of exp([th]x) n, error O(|th|^3).
+    """
+    c1 = cross(th, n)
+    c2 = cross(th, c1)
+    return normalize((n[0] + c1[0] + 0.5 * c2[0], n[1] + c1[1] + 0.5 * c2[1], n[2] + c1[2] + 0.5 * c2[2]))

@@ -1,0 +1,115 @@
+"""Abstract contact model.
+
+A ContactModel is a frozen attrs class of physical parameters (SI) plus small ``@njit`` kernels.
+The engine asks it for a *pair kernel* specialised to the effects a scene enables and inlines it into
+the compiled step (closure specialisation, as LIGGGHTS does with templates). Parameter *values* travel
+as a runtime NamedTuple (``params()``), so changing them never recompiles.
+
+Pair-kernel contract (all arguments positional, SI units)::
+
+    touching_new = pair(p, k, touching, hist, dx, dy, dz, dvx, dvy, dvz,
+                        thix, thiy, thiz, thjx, thjy, thjz, dt, fc, ti, tj, diss, row)
+
+* ``k``: row of this pair in the per-pair arrays; ``touching``: 0 apart, 1 in contact, 2 create now.
+* ``dx..dz``: minimum-image separation x_i - x_j; ``dv..``: v_i - v_j of the image actually used.
+* ``th..``: rotation vectors omega*dt of i and j during this step (body-fixed history rotates by them).
+* The kernel writes the force on i to ``fc[k]`` (the force on j is its negative) and the torques on i
+  and j to ``ti[k]``, ``tj[k]``; it adds dissipated energy per channel to ``diss[row, :]``.
+
+Energy-kernel contract: ``energy(p, k, hist, dx, dy, dz, out)`` adds the stored energy of the
+touching pair k per ``stored_channels`` to ``out``.
+"""
+
+from __future__ import annotations
+
+import abc
+import collections
+import functools
+from typing import ClassVar
+
+import attrs
+
+
+class ContactModel(abc.ABC):
+    """Base of every contact law. Subclass it (attrs frozen), declare the ClassVars, implement the
+    abstract methods. See ``docs/write_a_contact_law.md``."""
+
+    #: registry key
+    name: ClassVar[str] = ""
+    #: effects the model can switch on or off (``normal`` is always required)
+    effects: ClassVar[tuple[str, ...]] = ("normal",)
+    #: named per-contact history columns (zero-initialised, carried across neighbour rebuilds)
+    history_fields: ClassVar[tuple[str, ...]] = ()
+    #: cumulative dissipation channels booked by the pair kernel
+    dissipation_channels: ClassVar[tuple[str, ...]] = ()
+    #: stored-energy channels reported by the energy kernel
+    stored_channels: ClassVar[tuple[str, ...]] = ()
+    #: whether the pair kernel reads the relative velocity (the engine skips it otherwise)
+    uses_relative_velocity: ClassVar[bool] = False
+
+    # --- physical scales the engine needs -------------------------------------------------------
+    @property
+    @abc.abstractmethod
+    def radius(self) -> float:
+        """Monomer radius [m] (monodisperse)."""
+
+    @property
+    @abc.abstractmethod
+    def mass(self) -> float:
+        """Monomer mass [kg]."""
+
+    @property
+    def moment_of_inertia(self) -> float:
+        """Solid sphere, I = (2/5) m r^2 [kg m^2]."""
+        return 0.4 * self.mass * self.radius**2
+
+    @abc.abstractmethod
+    def interaction_range(self) -> float:
+        """Largest centre distance [m] at which an existing contact still acts."""
+
+    @abc.abstractmethod
+    def default_dt(self) -> float:
+        """Recommended time step [s]."""
+
+    @abc.abstractmethod
+    def max_stable_dt(self) -> float:
+        """Upper bound on dt [s]; the integrator refuses larger steps."""
+
+    # --- kernels ----------------------------------------------------------------------------------
+    @abc.abstractmethod
+    def param_values(self) -> dict:
+        """name -> float of every runtime parameter read by the kernels."""
+
+    def params(self):
+        """Runtime parameters as a NamedTuple (numba types it; values never freeze into code)."""
+        values = self.param_values()
+        return _param_type(type(self).__name__, tuple(values))(**values)
+
+    @abc.abstractmethod
+    def build_pair_kernel(self, effects: frozenset):
+        """An ``@njit`` pair kernel (contract in the module docstring) with only ``effects`` compiled in."""
+
+    @abc.abstractmethod
+    def build_energy_kernel(self, effects: frozenset):
+        """An ``@njit`` stored-energy kernel for the same effects."""
+
+    def check_effects(self, effects) -> frozenset:
+        effects = frozenset(self.effects if effects is None else effects)
+        unknown = effects - set(self.effects)
+        if unknown:
+            raise ValueError(
+                f"effects {sorted(unknown)} are not provided by {type(self).__name__}; "
+                f"available: {list(self.effects)}"
+            )
+        if "normal" not in effects:
+            raise ValueError("effects must include 'normal'")
+        return effects
+
+    def describe(self) -> str:
+        fields = attrs.fields(type(self)) if attrs.has(type(self)) else ()
+        return f"{type(self).__name__}(" + ", ".join(f"{f.name}={getattr(self, f.name)!r}" for f in fields) + ")"
+
+
+@functools.cache
+def _param_type(name, fields):
+    return collections.namedtuple(name + "Params", fields)

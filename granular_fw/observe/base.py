@@ -1,0 +1,37 @@
+"""Abstract observer.
+
+An observer runs in Python between compiled chunks, every ``every`` steps (HOOMD-style periodic
+trigger). It declares the engine channels it needs in ``channels`` ("ledger": dissipation and
+boundary-work accumulators; "virial": per-step stress sums); the engine compiles in only those.
+Observers only read the state, so output never changes the trajectory.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import ClassVar
+
+
+class Observer(abc.ABC):
+    name: ClassVar[str] = ""
+    #: engine channels this observer needs
+    channels: ClassVar[frozenset] = frozenset()
+    #: period in steps (instances set it)
+    every: int = 1000
+
+    def attach(self, sim) -> None:
+        """Called once when the simulation is built (after the initial force evaluation)."""
+
+    @abc.abstractmethod
+    def observe(self, sim) -> None:
+        """Called at every step that is a multiple of ``every`` (and at step 0)."""
+
+    def close(self, sim) -> None:
+        """Called by :meth:`Simulation.close` and at the end of a protocol."""
+
+    def state_dict(self) -> dict:
+        """Data to store in checkpoints so a resumed run continues the same record."""
+        return {}
+
+    def load_state_dict(self, state: dict) -> None:
+        pass

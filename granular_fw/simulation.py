@@ -1,0 +1,403 @@
+"""Simulation: particle state + contact model + boundary + integrator + observers.
+
+A scene takes a few lines::
+
+    import granular_fw as gf
+    sim = gf.Simulation(positions, velocities=v, model=gf.JKRDominikTielens(material="ice"),
+                        observers=[gf.EnergyLedger(every=100)])
+    sim.run(10_000)
+
+Plugins are given by registry name, class or instance. Python runs only between compiled chunks of
+steps: a chunk ends where the next observer is due.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+
+import numba
+import numpy as np
+
+from . import registry
+from .boundary.base import Boundary
+from .contact.base import ContactModel
+from .engine import builder
+from .engine.neighbor import OPEN_LENGTH, minimum_image
+from .integrate.base import Integrator
+from .observe.base import Observer
+
+CHECKPOINT_VERSION = 1
+
+
+def _array(name, value, n, default=0.0):
+    if value is None:
+        return np.full((n, 3), default, dtype=np.float64)
+    arr = np.array(value, dtype=np.float64, copy=True)
+    if arr.shape != (n, 3):
+        raise ValueError(f"{name} must have shape ({n}, 3), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or inf")
+    return np.ascontiguousarray(arr)
+
+
+class Simulation:
+    """A DEM scene.
+
+    Parameters
+    ----------
+    positions : (N, 3) array [m]
+    velocities, spins : (N, 3) arrays [m/s], [rad/s] (default zero)
+    model : ContactModel, its class or registry name (default ``jkr_dt``)
+    boundary : Boundary, class or name (default ``open``)
+    integrator : Integrator, class or name (default ``velocity_verlet``)
+    observers : iterable of Observer instances
+    dt : time step [s] (default ``model.default_dt()``, 0.1 t_c for JKR-DT); refused above the bound
+    effects : subset of ``model.effects`` to compile in (default all)
+    contacts : (M, 2) index pairs that start in contact (e.g. hit-and-stick contacts at d = 2 r0)
+    skin : neighbour-list skin [m] (default 0.1 r0)
+    threads : numba threads (default: numba's default)
+    """
+
+    def __init__(self, positions, velocities=None, spins=None, *, model="jkr_dt", boundary="open",
+                 integrator="velocity_verlet", observers=(), dt=None, effects=None, contacts=None,
+                 skin=None, threads=None):
+        self.model = registry.resolve("contact_models", model, ContactModel)
+        self.boundary = registry.resolve("boundaries", boundary, Boundary)
+        self.integrator = registry.resolve("integrators", integrator, Integrator)
+        self.observers = [registry.resolve("observers", o, Observer) for o in observers]
+        x = np.array(positions, dtype=np.float64, copy=True)
+        if x.ndim != 2 or x.shape[1] != 3 or x.shape[0] < 1:
+            raise ValueError(f"positions must have shape (N, 3) with N >= 1, got {x.shape}")
+        if not np.all(np.isfinite(x)):
+            raise ValueError("positions contain NaN or inf")
+        n = x.shape[0]
+        self.x = np.ascontiguousarray(x)
+        self.v = _array("velocities", velocities, n)
+        self.w = _array("spins", spins, n)
+        self.f = np.zeros((n, 3))
+        self.tau = np.zeros((n, 3))
+        self.rot = np.zeros((n, 3))
+        self.disp = np.zeros((n, 3))
+        self.effects = self.model.check_effects(effects)
+        self.dt = self.integrator.check_dt(self.model.default_dt() if dt is None else float(dt), self.model)
+        r0 = self.model.radius
+        self.skin = 0.1 * r0 if skin is None else float(skin)
+        if not (self.skin > 0 and math.isfinite(self.skin)):
+            raise ValueError(f"skin must be a finite length > 0 [m], got {skin!r}")
+        self.rc = self.model.interaction_range() + self.skin
+        self.threads = threads
+        self.box = np.ascontiguousarray(self.boundary.initial_box(self.x), dtype=np.float64)
+        self.box_ref = self.box.copy()
+        self.counters = np.zeros(4, dtype=np.int64)
+        self.time = 0.0
+        self.channels = frozenset().union(*(o.channels for o in self.observers)) if self.observers else frozenset()
+        self.ledger_on = "ledger" in self.channels
+        self.virial_on = "virial" in self.channels
+        nd = len(self.model.dissipation_channels)
+        self.diss_total = np.zeros(max(nd, 1))
+        self.work = np.zeros(4)
+        self.accum = np.zeros(builder.ACCUM_SIZE)
+        nh = max(len(self.model.history_fields), 1)
+        self.pi = np.zeros(0, dtype=np.int32)
+        self.pj = np.zeros(0, dtype=np.int32)
+        self.pstart = np.zeros(n + 1, dtype=np.int64)
+        self.touching = np.zeros(0, dtype=np.int8)
+        self.hist = np.zeros((0, nh))
+        self.fc = np.zeros((0, 3))
+        self.ti = np.zeros((0, 3))
+        self.tj = np.zeros((0, 3))
+        self.inc_start = np.zeros(n + 1, dtype=np.int64)
+        self.inc = np.zeros(0, dtype=np.int64)
+        self._wrap_initial()
+        self._seed = None if contacts is None else np.asarray(contacts, dtype=np.int64).reshape(-1, 2)
+        if self._seed is not None and (self._seed.min(initial=0) < 0 or self._seed.max(initial=0) >= n):
+            raise ValueError(f"contacts must index particles 0..{n - 1}")
+        self._advance = None
+        self._primed = False
+
+    # ------------------------------------------------------------------ construction
+    @property
+    def n(self) -> int:
+        return self.x.shape[0]
+
+    @property
+    def step(self) -> int:
+        return int(self.counters[builder.C_STEP])
+
+    @property
+    def periodic(self):
+        return tuple(bool(self.box[3 + a] > 0) for a in range(3))
+
+    @property
+    def volume(self) -> float:
+        if not all(self.periodic):
+            raise ValueError("the volume is defined only for a fully periodic box")
+        return float(self.box[0] * self.box[1] * self.box[2])
+
+    @property
+    def box_lengths(self):
+        return np.where(self.box[3:6] > 0, self.box[0:3], np.inf)
+
+    def filling_factor(self) -> float:
+        """phi = N (4/3) pi r0^3 / V (T19 Eq. 24)."""
+        return self.n * 4.0 / 3.0 * math.pi * self.model.radius**3 / self.volume
+
+    def _wrap_initial(self):
+        for a in range(3):
+            if self.box[3 + a] > 0:
+                L = self.box[a]
+                if 2 * self.rc >= L:
+                    raise ValueError(f"periodic box edge {a} = {L:.4g} m must exceed twice the cutoff {self.rc:.4g} m")
+                self.x[:, a] -= L * np.floor(self.x[:, a] / L + 0.5)
+
+    def _build(self):
+        first_half, second_half = self.integrator.build_kernels()
+        advance_box, wrap = self.boundary.build_kernels()
+        pair = _pair_kernel(self.model, self.effects, self.ledger_on)
+        self._advance = builder.build_advance(
+            pair, first_half, second_half, advance_box, wrap, len(self.model.dissipation_channels),
+            self.virial_on, self.ledger_on, self.model.uses_relative_velocity,
+        )
+        self._params = self.model.params()
+
+    def _call(self, nsteps, prime):
+        if self._advance is None:
+            self._build()
+        if self.threads is not None:
+            numba.set_num_threads(int(self.threads))
+        m = self.model
+        out = self._advance(
+            int(nsteps), bool(prime), self.dt, self._params, self.x, self.v, self.w, self.f, self.tau,
+            self.rot, self.disp, 1.0 / m.mass, 1.0 / m.moment_of_inertia, m.mass, self.box, self.box_ref,
+            self.rc, self.skin, self.pi, self.pj, self.pstart, self.touching, self.hist, self.fc, self.ti,
+            self.tj, self.inc_start, self.inc, self.diss_total, self.work, self.accum, self.counters,
+        )
+        (self.pi, self.pj, self.pstart, self.touching, self.hist, self.fc, self.ti, self.tj,
+         self.inc_start, self.inc) = out
+        self.time = self.step * self.dt if not hasattr(self, "_t0") else self._t0 + (self.step - self._s0) * self.dt
+
+    def prime(self):
+        """Build the pair list and evaluate the initial forces (done by the first ``run``)."""
+        if self._primed:
+            return
+        if self._seed is not None and len(self._seed):
+            # list the seeded pairs, then mark them for creation by the pair kernel
+            self._call(0, True)
+            a = np.minimum(self._seed[:, 0], self._seed[:, 1])
+            b = np.maximum(self._seed[:, 0], self._seed[:, 1])
+            for i, j in zip(a, b):
+                lo, hi = self.pstart[i], self.pstart[i + 1]
+                q = lo + np.searchsorted(self.pj[lo:hi], j)
+                if q >= hi or self.pj[q] != j:
+                    raise ValueError(f"seeded contact ({i}, {j}) is farther apart than the interaction range")
+                if self.touching[q] == 0:
+                    self.touching[q] = 2
+            self.counters[builder.C_REBUILDS] = 0
+            self.disp[:] = 0.0
+            self._force_pass_only()
+        else:
+            self._call(0, True)
+        self._primed = True
+        for o in self.observers:
+            o.attach(self)
+        for o in self.observers:
+            o.observe(self)
+
+    def _force_pass_only(self):
+        # a prime call that keeps the current list: pretend the list is fresh by forcing a rebuild
+        # (transfer keeps flags and history), then evaluate forces at rot = 0
+        self._call(0, True)
+
+    # ------------------------------------------------------------------ running
+    def run(self, steps: int, progress=None) -> "Simulation":
+        """Advance ``steps`` steps; observers fire at multiples of their ``every``."""
+        steps = int(steps)
+        if steps < 0:
+            raise ValueError(f"steps must be >= 0, got {steps}")
+        self.prime()
+        end = self.step + steps
+        while self.step < end:
+            k = end - self.step
+            for o in self.observers:
+                k = min(k, o.every - self.step % o.every)
+            self._call(k, False)
+            self._check_finite()
+            for o in self.observers:
+                if self.step % o.every == 0:
+                    o.observe(self)
+            if progress is not None:
+                progress(self)
+        return self
+
+    def _check_finite(self):
+        if not (np.isfinite(self.x).all() and np.isfinite(self.v).all() and np.isfinite(self.w).all()):
+            raise FloatingPointError(
+                f"non-finite state at step {self.step}: dt = {self.dt:.3g} s is too large or the input "
+                f"is unphysical (max stable dt {self.model.max_stable_dt():.3g} s)"
+            )
+
+    def close(self):
+        for o in self.observers:
+            o.close(self)
+
+    # ------------------------------------------------------------------ queries
+    def contacts(self) -> np.ndarray:
+        """(M, 2) touching pairs."""
+        sel = self.touching != 0
+        return np.stack([self.pi[sel], self.pj[sel]], axis=1).astype(np.int64)
+
+    def contact_history(self) -> dict:
+        """Touching pairs with their named history columns."""
+        sel = self.touching != 0
+        out = {"i": self.pi[sel].copy(), "j": self.pj[sel].copy()}
+        for c, name in enumerate(self.model.history_fields):
+            out[name] = self.hist[sel, c].copy()
+        return out
+
+    def separations(self, pairs) -> np.ndarray:
+        """Minimum-image x_i - x_j for index pairs."""
+        pairs = np.asarray(pairs)
+        d = self.x[pairs[:, 0]] - self.x[pairs[:, 1]]
+        for a in range(3):
+            if self.box[3 + a] > 0:
+                d[:, a] -= self.box[a] * np.floor(d[:, a] / self.box[a] + 0.5)
+        return d
+
+    def energies(self) -> dict:
+        """The energy ledger [J]. ``total`` = kinetic + stored + dissipated - boundary work is conserved."""
+        self.prime()
+        m = self.model
+        out = {
+            "kinetic_translational": 0.5 * m.mass * float(np.sum(self.v * self.v)),
+            "kinetic_rotational": 0.5 * m.moment_of_inertia * float(np.sum(self.w * self.w)),
+        }
+        stored = _energy_pass(m, self.effects)(self._params, self.x, self.box, self.pi, self.pj, self.touching, self.hist)
+        for c, name in enumerate(m.stored_channels):
+            out["stored_" + name] = float(stored[c])
+        if self.ledger_on:
+            for c, name in enumerate(m.dissipation_channels):
+                out["dissipated_" + name] = float(self.diss_total[c])
+            out["boundary_work"] = float(self.work[builder.W_BOUNDARY])
+        total = sum(v for k, v in out.items() if k != "boundary_work")
+        out["total"] = total - out.get("boundary_work", 0.0)
+        return out
+
+    def pressure_tensor(self, instantaneous=True) -> np.ndarray:
+        """P_ab = (1/V)[sum_i m v_a v_b + sum_pairs r_a f_b] [Pa], compression positive, with r = x_i - x_j
+        (minimum image) and f the total pair force on i (JKR + damping + sliding). T19's tensile
+        stress is P_x = -P_xx (Eq. 23)."""
+        self.prime()
+        if not self.virial_on:
+            raise ValueError("pressure needs an observer with the 'virial' channel (e.g. VirialStress)")
+        a = builder.A_VIR_LAST
+        kin = builder.A_KIN_LAST
+        vir = self.accum[a:a + 9].reshape(3, 3)  # [a, b] = sum r_a f_b
+        return (self.accum[kin:kin + 9].reshape(3, 3) + vir) / self.volume
+
+    def take_window(self) -> tuple[np.ndarray, int]:
+        """Mean pressure tensor [Pa] over the steps since the last call (each step divided by its own
+        volume), and the number of steps. Resets the running sums."""
+        a = self.accum
+        cnt = int(a[builder.A_COUNT])
+        if cnt == 0:
+            return np.full((3, 3), np.nan), 0
+        vir = a[builder.A_VIR:builder.A_VIR + 9].reshape(3, 3)
+        kin = a[builder.A_KIN:builder.A_KIN + 9].reshape(3, 3)
+        mean = (vir + kin) / cnt
+        a[builder.A_VIR:builder.A_COUNT + 1] = 0.0
+        return mean, cnt
+
+    def linear_momentum(self):
+        return self.model.mass * self.v.sum(axis=0)
+
+    def angular_momentum(self):
+        """sum_i (x_i x m v_i + I omega_i) about the origin (free clusters)."""
+        m = self.model
+        return m.mass * np.cross(self.x, self.v).sum(axis=0) + m.moment_of_inertia * self.w.sum(axis=0)
+
+    # ------------------------------------------------------------------ checkpoints
+    _STATE = ("x", "v", "w", "f", "tau", "rot", "disp", "box", "box_ref", "counters", "pi", "pj", "pstart",
+              "touching", "hist", "fc", "ti", "tj", "inc_start", "inc", "diss_total", "work", "accum")
+
+    def checkpoint(self, path, extra: dict | None = None) -> None:
+        """Write the full state (contact history included) atomically: temp file, fsync, rename."""
+        import h5py
+
+        self.prime()
+        path = os.fspath(path)
+        d = os.path.dirname(os.path.abspath(path))
+        fd, tmp = tempfile.mkstemp(prefix=".ckpt-", suffix=".h5", dir=d)
+        os.close(fd)
+        try:
+            with h5py.File(tmp, "w") as h:
+                h.attrs["version"] = CHECKPOINT_VERSION
+                h.attrs["dt"] = self.dt
+                h.attrs["time"] = self.time
+                h.attrs["model"] = self.model.describe()
+                for name in self._STATE:
+                    h.create_dataset(name, data=getattr(self, name))
+                for i, o in enumerate(self.observers):
+                    g = h.create_group(f"observer_{i}")
+                    for k, v in o.state_dict().items():
+                        g.create_dataset(k, data=np.asarray(v))
+                if extra:
+                    g = h.create_group("extra")
+                    for k, v in extra.items():
+                        g.attrs[k] = v
+                h.flush()
+            with open(tmp, "rb") as fh:
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.remove(tmp)
+
+    def restore(self, path) -> dict:
+        """Load a checkpoint written by :meth:`checkpoint` into this (identically configured) scene."""
+        import h5py
+
+        with h5py.File(path, "r") as h:
+            if h.attrs["version"] != CHECKPOINT_VERSION:
+                raise ValueError(f"checkpoint version {h.attrs['version']} is not supported")
+            if h["x"].shape != self.x.shape:
+                raise ValueError(f"checkpoint has {h['x'].shape[0]} particles, this scene {self.n}")
+            for name in self._STATE:
+                setattr(self, name, np.ascontiguousarray(h[name][()]))
+            self.dt = float(h.attrs["dt"])
+            self.time = float(h.attrs["time"])
+            self._t0, self._s0 = self.time, self.step
+            for i, o in enumerate(self.observers):
+                g = h.get(f"observer_{i}")
+                if g is not None:
+                    o.load_state_dict({k: g[k][()] for k in g})
+            extra = dict(h["extra"].attrs) if "extra" in h else {}
+        if self._advance is None:
+            self._build()
+        self._primed = True
+        for o in self.observers:
+            o.attach(self)
+        return extra
+
+
+def _pair_kernel(model, effects, ledger):
+    key = (type(model), effects, bool(ledger))
+    cache = _PAIR_CACHE
+    if key not in cache:
+        cache[key] = model.build_pair_kernel(effects, ledger)
+    return cache[key]
+
+
+def _energy_pass(model, effects):
+    key = (type(model), effects)
+    if key not in _ENERGY_CACHE:
+        kern = model.build_energy_kernel(effects)
+        _ENERGY_CACHE[key] = builder.build_energy_pass(kern, len(model.stored_channels))
+    return _ENERGY_CACHE[key]
+
+
+_PAIR_CACHE: dict = {}
+_ENERGY_CACHE: dict = {}
+
+__all__ = ["Simulation", "minimum_image", "OPEN_LENGTH"]
