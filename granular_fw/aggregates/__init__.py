@@ -10,6 +10,7 @@ Typical use::
 
 from .analysis import (
     FractalFit,
+    cluster_size_samples,
     coordination_distribution,
     coordination_numbers,
     fit_fractal_dimension,
@@ -38,6 +39,7 @@ __all__ = [
     "generate_bpca",
     "radius_of_gyration",
     "subcluster_radii_of_gyration",
+    "cluster_size_samples",
     "FractalFit",
     "fit_fractal_dimension",
     "fractal_fit",
