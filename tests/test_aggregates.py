@@ -1,6 +1,7 @@
 """Generators (BCCA, BPCA) and structure analysis. Independent checks use scipy (cKDTree, csgraph)."""
 
 import math
+import os
 import time
 
 import numpy as np
@@ -31,15 +32,22 @@ from granular_fw.aggregates import (
 
 R0 = 1e-7  # 0.1 um, the paper's fiducial monomer
 
+# The pure-Python CI job (NUMBA_DISABLE_JIT=1) runs the same kernels ~100x slower: smaller aggregates there,
+# and the ensemble-statistics tests only with JIT.
+NOJIT = os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0")
+N_BCCA = 512 if NOJIT else 4096
+N_BPCA = 300 if NOJIT else 2000
+needs_jit = pytest.mark.skipif(NOJIT, reason="ensemble statistics are too slow without the JIT")
+
 
 @pytest.fixture(scope="module")
-def bcca4096():
-    return generate_bcca(4096, R0, seed=11, material="ice")
+def bcca():
+    return generate_bcca(N_BCCA, R0, seed=11, material="ice")
 
 
 @pytest.fixture(scope="module")
-def bpca2000():
-    return generate_bpca(2000, R0, seed=5)
+def bpca():
+    return generate_bpca(N_BPCA, R0, seed=5)
 
 
 @pytest.fixture(scope="module")
@@ -57,7 +65,7 @@ def _generated(request, which):
 # ------------------------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("which", ["bcca4096", "bpca2000"])
+@pytest.mark.parametrize("which", ["bcca", "bpca"])
 def test_tree_and_connected(request, which):
     agg = _generated(request, which)
     n = agg.n
@@ -69,7 +77,7 @@ def test_tree_and_connected(request, which):
     assert ncomp == 1  # connected with N-1 edges <=> tree
 
 
-@pytest.mark.parametrize("which", ["bcca4096", "bpca2000"])
+@pytest.mark.parametrize("which", ["bcca", "bpca"])
 def test_no_overlap(request, which):
     agg = _generated(request, which)
     tree = cKDTree(agg.positions)
@@ -77,7 +85,7 @@ def test_no_overlap(request, which):
     assert len(close) == 0
 
 
-@pytest.mark.parametrize("which", ["bcca4096", "bpca2000"])
+@pytest.mark.parametrize("which", ["bcca", "bpca"])
 def test_contacts_at_touch_distance(request, which):
     agg = _generated(request, which)
     x = agg.positions
@@ -88,6 +96,7 @@ def test_contacts_at_touch_distance(request, which):
     assert touching == {tuple(sorted(p)) for p in agg.contacts.tolist()}
 
 
+@needs_jit
 def test_large_bcca_contacts_round_off():
     agg = generate_bcca(16384, R0, seed=3)
     x = agg.positions
@@ -96,9 +105,9 @@ def test_large_bcca_contacts_round_off():
     assert len(cKDTree(x).query_pairs(2 * R0 * (1 - 1e-12), output_type="ndarray")) == 0
 
 
-def test_centred_si_and_metadata(bcca4096):
-    agg = bcca4096
-    assert agg.positions.dtype == np.float64 and agg.positions.shape == (4096, 3)
+def test_centred_si_and_metadata(bcca):
+    agg = bcca
+    assert agg.positions.dtype == np.float64 and agg.positions.shape == (N_BCCA, 3)
     rg = radius_of_gyration(agg.positions)
     assert np.linalg.norm(agg.positions.mean(axis=0)) < 1e-12 * rg
     assert agg.radius == R0 and agg.seed == 11 and agg.method == "bcca" and agg.material == "ice"
@@ -124,12 +133,12 @@ def test_seed_none_is_recorded():
     assert np.array_equal(generate_bcca(64, R0, seed=a.seed).positions, a.positions)
 
 
-def test_bcca_order_encodes_hierarchy(bcca4096):
+def test_bcca_order_encodes_hierarchy(bcca):
     """Aligned blocks of 2**l monomers are the level-l sub-clusters; contacts come level by level."""
-    agg = bcca4096
+    agg = bcca
     n = agg.n
     i, j = agg.contacts[:, 0], agg.contacts[:, 1]
-    for level in range(12):
+    for level in range(n.bit_length() - 1):
         m = 1 << level
         inside = (i // m) == (j // m)
         assert inside.sum() == n - n // m  # each of the n/m blocks holds its own spanning tree of m-1 bonds
@@ -170,6 +179,7 @@ def test_radius_string_accepted():
     assert generate_bcca(8, "0.1um", seed=1).radius == pytest.approx(1e-7, rel=1e-15)
 
 
+@needs_jit
 def test_bcca_time_budget():
     """Issue target N = 16384 in <= 5 s on one core (measured ~0.05 s; see benchmarks/bench_aggregates.py)."""
     generate_bcca(64, R0, seed=0)  # compiled already by the fixtures, but keep the test self-contained
@@ -178,8 +188,9 @@ def test_bcca_time_budget():
     assert time.perf_counter() - t < 5.0
 
 
-def test_bpca_structure(bpca2000):
-    agg = bpca2000
+@needs_jit
+def test_bpca_structure(bpca):
+    agg = bpca
     # particle i sticks to an earlier monomer
     assert np.all(agg.contacts[:, 1] == np.arange(1, agg.n)) and np.all(agg.contacts[:, 0] < agg.contacts[:, 1])
     D, _ = mass_radius_dimension(agg.positions, agg.radius)
@@ -201,11 +212,11 @@ def test_radius_of_gyration_analytic():
     assert radius_of_gyration(tet) == pytest.approx(math.sqrt(8) * math.sqrt(3 / 8))
 
 
-def test_subcluster_rg_matches_direct(bcca4096):
-    rg = subcluster_radii_of_gyration(bcca4096.positions, [2, 64, 4096])
+def test_subcluster_rg_matches_direct(bcca):
+    rg = subcluster_radii_of_gyration(bcca.positions, [2, 64, N_BCCA])
     assert np.allclose(rg[2], R0)  # a dimer at contact: R_g = r0
-    assert rg[4096][0] == pytest.approx(radius_of_gyration(bcca4096.positions))
-    block = bcca4096.positions[64:128]
+    assert rg[N_BCCA][0] == pytest.approx(radius_of_gyration(bcca.positions))
+    block = bcca.positions[64:128]
     assert rg[64][1] == pytest.approx(radius_of_gyration(block))
 
 
@@ -218,6 +229,7 @@ def test_fit_recovers_exact_power_law():
     assert fit.D_err < 1e-10 and np.allclose(fit.local_D, D)
 
 
+@needs_jit
 def test_bcca_fractal_dimension_ensemble(ensemble):
     """D from ln N against <ln R_g/r0> over sizes 256 ... 4096, 100 seeds (issue: D in [1.85, 2.05])."""
     fit = fractal_fit(ensemble, n_min=256, n_max=4096, n_bootstrap=100)
@@ -228,6 +240,7 @@ def test_bcca_fractal_dimension_ensemble(ensemble):
     assert list(fit.sizes) == [256, 512, 1024, 2048, 4096] and fit.n_aggregates == 100
 
 
+@needs_jit
 def test_bcca_local_dimension_rises(ensemble):
     fit = fractal_fit(ensemble, n_min=16, n_max=4096)
     local = dict(zip(fit.sizes[:-1].tolist(), fit.local_D))
@@ -236,6 +249,7 @@ def test_bcca_local_dimension_rises(ensemble):
     assert local[16] < big and 1.85 <= big <= 2.0  # issue: 1.91-1.97 for >= 256
 
 
+@needs_jit
 def test_fractal_fit_from_independent_sizes():
     aggs = [generate_bcca(n, 1.0, seed=s) for n in (64, 128, 256) for s in range(30)]
     fit = fractal_fit(aggs, n_min=64, n_max=256)
@@ -249,18 +263,19 @@ def test_fractal_fit_from_independent_sizes():
 # ------------------------------------------------------------------------------------------------------------
 
 
-def test_neighbour_counts_small_r_exact(bcca4096):
-    x = bcca4096.positions / R0
-    n = bcca4096.n
+def test_neighbour_counts_small_r_exact(bcca):
+    x = bcca.positions / R0
+    n = bcca.n
     c = neighbour_counts(x, [1.0, 2.0 * (1 + 1e-9)])
     assert c[0] == 1.0  # only the monomer itself
     assert c[1] == pytest.approx(1 + 2 * (n - 1) / n, rel=1e-12)  # itself plus its contacts (tree)
 
 
-def test_neighbour_count_slope_bcca(bcca4096):
+@needs_jit
+def test_neighbour_count_slope_bcca(bcca):
     """T19 Fig. 10 / Eq. 32: N(r<r_in) ~ r_in^D with D ~ 1.9 for a BCCA; slope over 4-16 r0 within [1.6, 2.3]."""
     r = np.geomspace(4.0, 16.0, 12)
-    slope = power_law_slope(r, neighbour_counts(bcca4096.positions / R0, r))
+    slope = power_law_slope(r, neighbour_counts(bcca.positions / R0, r))
     assert 1.6 <= slope <= 2.3
 
 
@@ -284,11 +299,11 @@ def test_neighbour_counts_periodic_lattice():
 # ------------------------------------------------------------------------------------------------------------
 
 
-def test_coordination(bcca4096):
-    n = bcca4096.n
-    z = coordination_numbers(n, bcca4096.contacts)
+def test_coordination(bcca):
+    n = bcca.n
+    z = coordination_numbers(n, bcca.contacts)
     assert z.sum() == 2 * (n - 1) and z.min() >= 1
-    vals, frac = coordination_distribution(n, bcca4096.contacts)
+    vals, frac = coordination_distribution(n, bcca.contacts)
     assert frac.sum() == pytest.approx(1.0) and np.dot(vals, frac) == pytest.approx(2 * (n - 1) / n)
     vals, frac = coordination_distribution(5, [[0, 1], [0, 2], [0, 3], [0, 4]])  # a star
     assert vals.tolist() == [1, 4] and frac.tolist() == [0.8, 0.2]
