@@ -55,7 +55,7 @@ def timing_table(sizes, repeats: int, bpca: bool) -> str:
             bt, _ = time_generator(generate_bpca, n, max(1, repeats // 2), 1e-7)
             row += f" {statistics.median(bt):.3f} |"
         rows.append(row.replace("| nan |", "| - |"))
-        print(rows[-1], flush=True)
+        print(rows[-1], file=sys.stderr, flush=True)  # progress; the table goes to stdout at the end
     head = (
         f"{platform.processor() or platform.machine()}, python {platform.python_version()}, "
         f"numba {__import__('numba').__version__}, NUMBA_NUM_THREADS={os.environ['NUMBA_NUM_THREADS']}, "
@@ -78,7 +78,7 @@ def figures(outdir: str, seeds: int = 10, reference_seeds: int = 200) -> None:
     agg = generate_bcca(16384, "0.1um", seed=3, material="ice")
     plt.close(render_aggregate(agg, os.path.join(outdir, "bcca_16384.png"), size_px=1800))
     bp = generate_bpca(16384, "0.1um", seed=3, material="ice")
-    plt.close(render_aggregate(bp, os.path.join(outdir, "aggregates_bpca_16384.png"), size_px=1200))
+    plt.close(render_aggregate(bp, os.path.join(outdir, "aggregates_bpca_16384.png"), size_px=1000, dpi=130))
 
     ens = [generate_bcca(16384, 1e-7, seed=s) for s in range(seeds)]
     fit = fractal_fit(ens, n_min=256, n_max=16384, n_bootstrap=1000)
