@@ -135,8 +135,9 @@ class Aggregate:
 
 
 @njit(cache=True)
-def random_rotation(rng):
-    """Uniform random rotation matrix from three uniforms (Shoemake 1992, 'Uniform random rotations')."""
+def random_rotation(rng, r):
+    """Fill the 3 x 3 array ``r`` with a uniform random rotation matrix from three uniforms
+    (Shoemake 1992, 'Uniform random rotations'). Output buffers keep the merge loop allocation-free."""
     u1 = rng.random()
     u2 = rng.random()
     u3 = rng.random()
@@ -146,7 +147,6 @@ def random_rotation(rng):
     y = a * math.cos(2.0 * math.pi * u2)
     z = b * math.sin(2.0 * math.pi * u3)
     w = b * math.cos(2.0 * math.pi * u3)
-    r = np.empty((3, 3))
     r[0, 0] = 1.0 - 2.0 * (y * y + z * z)
     r[0, 1] = 2.0 * (x * y - z * w)
     r[0, 2] = 2.0 * (x * z + y * w)
@@ -156,44 +156,41 @@ def random_rotation(rng):
     r[2, 0] = 2.0 * (x * z - y * w)
     r[2, 1] = 2.0 * (y * z + x * w)
     r[2, 2] = 1.0 - 2.0 * (x * x + y * y)
-    return r
 
 
 @njit(cache=True)
-def random_direction(rng):
-    """Isotropic unit vector (Archimedes: z uniform in [-1, 1], azimuth uniform)."""
+def random_direction(rng, e):
+    """Fill ``e`` with an isotropic unit vector (Archimedes: z uniform in [-1, 1], azimuth uniform)."""
     z = 2.0 * rng.random() - 1.0
     phi = 2.0 * math.pi * rng.random()
     s = math.sqrt(max(0.0, 1.0 - z * z))
-    e = np.empty(3)
     e[0] = s * math.cos(phi)
     e[1] = s * math.sin(phi)
     e[2] = z
-    return e
 
 
 @njit(cache=True)
-def orthonormal_basis(e):
-    """Two unit vectors e1, e2 with (e1, e2, e) right-handed and orthonormal."""
-    # cross with the axis least aligned with e, for conditioning
-    ax = np.zeros(3)
+def orthonormal_basis(e, e1, e2):
+    """Fill e1, e2 so that (e1, e2, e) is a right-handed orthonormal frame."""
+    # cross e with the coordinate axis least aligned with it, for conditioning
     k = 0
     if abs(e[1]) < abs(e[k]):
         k = 1
     if abs(e[2]) < abs(e[k]):
         k = 2
-    ax[k] = 1.0
-    e1 = np.empty(3)
-    e1[0] = ax[1] * e[2] - ax[2] * e[1]
-    e1[1] = ax[2] * e[0] - ax[0] * e[2]
-    e1[2] = ax[0] * e[1] - ax[1] * e[0]
+    a0 = 1.0 if k == 0 else 0.0
+    a1 = 1.0 if k == 1 else 0.0
+    a2 = 1.0 if k == 2 else 0.0
+    e1[0] = a1 * e[2] - a2 * e[1]
+    e1[1] = a2 * e[0] - a0 * e[2]
+    e1[2] = a0 * e[1] - a1 * e[0]
     nrm = math.sqrt(e1[0] ** 2 + e1[1] ** 2 + e1[2] ** 2)
-    e1 /= nrm
-    e2 = np.empty(3)
+    e1[0] /= nrm
+    e1[1] /= nrm
+    e1[2] /= nrm
     e2[0] = e[1] * e1[2] - e[2] * e1[1]
     e2[1] = e[2] * e1[0] - e[0] * e1[2]
     e2[2] = e[0] * e1[1] - e[1] * e1[0]
-    return e1, e2
 
 
 @njit(cache=True)
@@ -338,6 +335,10 @@ def _bcca_kernel(k, rng):
     cell_items = np.empty(half, dtype=np.int64)
     cell_start = np.empty(2 * half + 2, dtype=np.int64)
     fill = np.empty(2 * half + 1, dtype=np.int64)
+    rot = np.empty((3, 3))
+    e = np.empty(3)
+    e1 = np.empty(3)
+    e2 = np.empty(3)
     nc = 0
     tries = 0
     for level in range(k):
@@ -367,13 +368,15 @@ def _bcca_kernel(k, rng):
         mask = nb - 1
         for c in range(ncl // 2):
             a = 2 * c * m
-            _rotate_block(pos, a, a + m, random_rotation(rng))
-            _rotate_block(pos, a + m, a + 2 * m, random_rotation(rng))
+            random_rotation(rng, rot)
+            _rotate_block(pos, a, a + m, rot)
+            random_rotation(rng, rot)
+            _rotate_block(pos, a + m, a + 2 * m, rot)
             b_max = _max_radius(pos, a, a + m) + _max_radius(pos, a + m, a + 2 * m) + sep
             while True:
                 tries += 1
-                e = random_direction(rng)
-                e1, e2 = orthonormal_basis(e)
+                random_direction(rng, e)
+                orthonormal_basis(e, e1, e2)
                 bu, bv = random_impact(rng, b_max)
                 sig, p, q = _touch_travel(
                     pos, a, m, e, e1, e2, bu, bv, sep, tp, up, vp, cell_start, fill, cell_items, mask

@@ -75,6 +75,9 @@ def _bpca_kernel(n, rng):
     sy = 0.0
     sz = 0.0
     rho = 0.0  # upper bound of max |x_i - c|
+    e = np.empty(3)
+    e1 = np.empty(3)
+    e2 = np.empty(3)
     tries = 0
     for i in range(1, n):
         cx = sx / i
@@ -91,8 +94,8 @@ def _bpca_kernel(n, rng):
         b_max = rho + sep
         while True:
             tries += 1
-            e = random_direction(rng)
-            e1, e2 = orthonormal_basis(e)
+            random_direction(rng, e)
+            orthonormal_basis(e, e1, e2)
             bu, bv = random_impact(rng, b_max)
             p0x = cx + bu * e1[0] + bv * e2[0]
             p0y = cy + bu * e1[1] + bv * e2[1]
