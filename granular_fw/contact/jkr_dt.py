@@ -103,8 +103,8 @@ def sliding_yield(p, ni, nj, n):
         dh = scale(1.0 / dl, delta)
         ai = 1.0 / (1.0 - dot(ni, dh) ** 2)
         aj = 1.0 / (1.0 - dot(nj, dh) ** 2)
-        return normalize(axpy(-ai / (2.0 * p.r0), delta, ni)), normalize(axpy(aj / (2.0 * p.r0), delta, nj)), True
-    return ni, nj, False
+        return normalize(axpy(-ai / (2.0 * p.r0), delta, ni)), normalize(axpy(aj / (2.0 * p.r0), delta, nj)), zn - p.xi_s
+    return ni, nj, 0.0
 
 @njit
 def sliding_energy(p, ni, nj, n):
@@ -134,8 +134,8 @@ def rolling_yield(p, ni, nj):
         dh = scale(1.0 / (s * xn), delta)
         ai = 1.0 / (1.0 - dot(ni, dh) ** 2)
         aj = 1.0 / (1.0 - dot(nj, dh) ** 2)
-        return normalize(axpy(-ai / p.r0, delta, ni)), normalize(axpy(-aj / p.r0, delta, nj)), True
-    return ni, nj, False
+        return normalize(axpy(-ai / p.r0, delta, ni)), normalize(axpy(-aj / p.r0, delta, nj)), xn - p.xi_r
+    return ni, nj, 0.0
 
 @njit
 def rolling_energy(p, ni, nj):
@@ -343,20 +343,21 @@ class JKRDominikTielens(ContactModel):
             f = scale(fn, n)
             tqi = (0.0, 0.0, 0.0)
             tqj = (0.0, 0.0, 0.0)
-            # inelastic pointer corrections, sliding then rolling (W07 appendix). Each books the exact
-            # drop of all spring energy it causes, so the ledger closes to round-off.
+            # inelastic pointer corrections, sliding then rolling (W07 appendix). Each books the drop of
+            # all spring energy it causes less (1/2) k excess^2: that is yield force x slip, which is
+            # the work velocity Verlet's trapezoid rule actually removes (docs/model.md, "ledger").
             if SLIDING:
-                mi, mj, fired = sliding_yield(p, ni, nj, n)
-                if fired:
+                mi, mj, excess = sliding_yield(p, ni, nj, n)
+                if excess > 0.0:
                     if LEDGER:
-                        diss[row, 2] += springs(p, ni, nj, n) - springs(p, mi, mj, n)
+                        diss[row, 2] += springs(p, ni, nj, n) - springs(p, mi, mj, n) - 0.5 * p.k_s * excess * excess
                     ni = mi
                     nj = mj
             if ROLLING:
-                mi, mj, fired = rolling_yield(p, ni, nj)
-                if fired:
+                mi, mj, excess = rolling_yield(p, ni, nj)
+                if excess > 0.0:
                     if LEDGER:
-                        diss[row, 3] += springs(p, ni, nj, n) - springs(p, mi, mj, n)
+                        diss[row, 3] += springs(p, ni, nj, n) - springs(p, mi, mj, n) - 0.5 * p.k_r * excess * excess
                     ni = mi
                     nj = mj
             if SLIDING:
@@ -372,7 +373,9 @@ class JKRDominikTielens(ContactModel):
                 phi += (thix - thjx) * n[0] + (thiy - thjy) * n[1] + (thiz - thjz) * n[2]
                 clipped = twisting_yield(p, phi)
                 if LEDGER:
-                    diss[row, 4] += 0.5 * p.k_t * (phi * phi - clipped * clipped)
+                    # = k_t phi_c (|phi| - phi_c): yield torque x slip, as for the springs above
+                    excess = abs(phi) - abs(clipped)
+                    diss[row, 4] += 0.5 * p.k_t * (phi * phi - clipped * clipped - excess * excess)
                 phi = clipped
                 tqi = axpy(-p.k_t * phi, n, tqi)
                 tqj = axpy(p.k_t * phi, n, tqj)
