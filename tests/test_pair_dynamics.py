@@ -125,9 +125,10 @@ def test_h20_energy_balance_with_yields_and_breaking():
     for ch in ("normal", "sliding", "rolling"):
         assert a["dissipated_" + ch][-1] > 0, ch  # the scene exercises yields and breaking
     assert np.all(np.diff(a["dissipated_normal"]) >= 0)
-    e0 = a["kinetic_translational"][0] + a["kinetic_rotational"][0]
+    # relative to the energy the ledger carries: kinetic + |stored| + dissipated at the end
+    scale = sum(abs(a[k][-1]) for k in a if k.startswith(("kinetic", "stored", "dissipated")))
     drift = np.max(np.abs(a["total"] - a["total"][0]))
-    assert drift <= 1e-3 * e0
+    assert drift <= 1e-3 * scale
     b = _h20_scene(0.5)
     drift_half = np.max(np.abs(b["total"] - b["total"][0]))
     assert 3.0 <= drift / drift_half <= 5.5
