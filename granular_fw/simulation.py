@@ -58,11 +58,12 @@ class Simulation:
     contacts : (M, 2) index pairs that start in contact (e.g. hit-and-stick contacts at d = 2 r0)
     skin : neighbour-list skin [m] (default 0.1 r0)
     threads : numba threads (default: numba's default)
+    parallel : compile the threaded step (default: N >= 2048; small scenes are faster serial)
     """
 
     def __init__(self, positions, velocities=None, spins=None, *, model="jkr_dt", boundary="open",
                  integrator="velocity_verlet", observers=(), dt=None, effects=None, contacts=None,
-                 skin=None, threads=None):
+                 skin=None, threads=None, parallel=None):
         self.model = registry.resolve("contact_models", model, ContactModel)
         self.boundary = registry.resolve("boundaries", boundary, Boundary)
         self.integrator = registry.resolve("integrators", integrator, Integrator)
@@ -88,6 +89,7 @@ class Simulation:
             raise ValueError(f"skin must be a finite length > 0 [m], got {skin!r}")
         self.rc = self.model.interaction_range() + self.skin
         self.threads = threads
+        self.parallel = (n >= 2048) if parallel is None else bool(parallel)
         self.box = np.ascontiguousarray(self.boundary.initial_box(self.x), dtype=np.float64)
         self.box_ref = self.box.copy()
         self.counters = np.zeros(4, dtype=np.int64)
@@ -158,7 +160,7 @@ class Simulation:
         pair = _pair_kernel(self.model, self.effects, self.ledger_on)
         self._advance = builder.build_advance(
             pair, first_half, second_half, advance_box, wrap, len(self.model.dissipation_channels),
-            self.virial_on, self.ledger_on, self.model.uses_relative_velocity,
+            self.virial_on, self.ledger_on, self.model.uses_relative_velocity, self.parallel,
         )
         self._params = self.model.params()
 

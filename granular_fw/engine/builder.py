@@ -35,13 +35,17 @@ ACCUM_SIZE = 37
 
 
 @functools.cache
-def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, virial, ledger, uses_velocity):
+def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, virial, ledger, uses_velocity,
+                  parallel=True):
     VIRIAL = bool(virial)
     LEDGER = bool(ledger)
     USES_VEL = bool(uses_velocity)
     ND = max(int(n_diss), 1)
 
-    @njit(parallel=True)
+    # small scenes run serial: a parallel region costs ~10 us to launch, more than their whole step
+    PAR = bool(parallel)
+
+    @njit(parallel=PAR)
     def rebuild(x, box, rc, pi, pj, pstart, touching, hist, fc, ti, tj):
         npi, npj, nstart = build_pairs(x, box, rc)
         m = npi.shape[0]
@@ -57,7 +61,7 @@ def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, viri
         return (npi, npj, nstart, ntouch, nhist, np.ascontiguousarray(rows[:, 0:3]),
                 np.ascontiguousarray(rows[:, 3:6]), np.ascontiguousarray(rows[:, 6:9]), inc_start, inc)
 
-    @njit(parallel=True)
+    @njit(parallel=PAR)
     def advance(nsteps, prime, dt, p, x, v, w, f, tau, rot, disp, inv_m, inv_I, mass, box, box_ref,
                 rc, skin, pi, pj, pstart, touching, hist, fc, ti, tj, inc_start, inc,
                 diss_total, work, accum, counters):

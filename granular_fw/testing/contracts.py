@@ -1,0 +1,496 @@
+"""The contract every ContactModel must honour, as a pytest class to subclass.
+
+A plugin author writes (pandas ``BaseExtensionTests`` style)::
+
+    import pytest
+    from granular_fw.testing.contracts import ContactModelContract
+
+    class TestMyModel(ContactModelContract):
+        velocity_scale = 1.0                      # typical impact speed [m/s] of the model's regime
+        bad_parameters = [(dict(friction=-1.0), "friction")]
+
+        @pytest.fixture(scope="class")
+        def model(self):
+            return MyModel(material="ice")
+
+and ``pytest`` runs every check below against the model through the real engine (open boundary,
+velocity Verlet, all of ``model.effects`` compiled in, the energy ledger on). All scenes share one
+compiled step, so the suite costs one numba compile of the model (about 20 s) plus a few seconds.
+
+Checks (each can fail; the assertion message says what broke):
+
+* ``test_declarations``: ClassVars and scales are consistent (channels, history, dt bounds, params).
+* ``test_newton_third_law``: per-contact forces act equal and opposite (the gathered per-particle
+  forces equal +fc on i and -fc on j), sum to zero, and total linear momentum is conserved to
+  round-off on random clusters.
+* ``test_angular_momentum``: per contact (x_i - x_j) x F + T_i + T_j = 0, and the orbital plus spin
+  angular momentum of a free cluster drifts by <= ``angular_momentum_tolerance`` over 2000 steps.
+* ``test_zero_force_beyond_range`` and ``test_contact_released_beyond_range``: no force between
+  pairs farther apart than ``interaction_range()``, whether they never touched or were pulled apart.
+* ``test_swap_symmetry`` and ``test_frame_invariance``: renumbering the particles permutes the
+  forces; a rigid rotation plus translation of the scene rotates them.
+* ``test_dissipation_monotone_collisions`` / ``_clusters``: every dissipation channel is >= 0 and
+  never decreases (random approach velocities, impact parameters, spins; random clusters).
+* ``test_ledger_closure``: on an oblique, spinning two-body collision with every effect on, the
+  ledger closes to ``closure_tolerance`` and the error falls at least ``closure_order_ratio`` times
+  when dt halves (it is Verlet's O(dt^2) shadow error, not a bookkeeping leak); random collisions
+  close too.
+* ``test_history_across_rebuilds``: a tiny skin (rebuild every few steps) and a huge skin (no
+  rebuild) give the same trajectory and contact history (to 1e-12, in practice bitwise).
+* ``test_one_compile_per_effect_set``: a second scene, and a scene with other parameter *values*,
+  reuse the compiled pair kernel and step (no new numba signature).
+* ``test_bad_parameters``: NaN in any float field, and every entry of ``bad_parameters``, raise
+  ValueError naming the field.
+* ``test_relative_velocity_declared``: a model that declares ``uses_relative_velocity = False``
+  must not read dv (the engine passes zeros then).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar
+
+import attrs
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+
+from .. import registry
+from ..contact.base import ContactModel
+from ..engine import builder
+from ..observe.ledger import EnergyLedger
+from ..simulation import Simulation, _energy_pass, _pair_kernel
+from .strategies import Cluster, clusters, random_rotation, separated_pairs, two_body_collisions
+
+__all__ = ["ContactModelContract", "simulate", "gathered_forces", "contact_torque_imbalance"]
+
+
+def simulate(model, cluster: Cluster, steps: int = 0, *, every: int | None = None, **kwargs):
+    """A Simulation of ``cluster`` with ``model`` and an EnergyLedger (``sim.observers[0]``), run for
+    ``steps``. ``every`` is the ledger period (default: once at the start and once at the end)."""
+    ledger = EnergyLedger(every=every if every is not None else max(int(steps), 1))
+    contacts = cluster.contacts if len(cluster.contacts) else None
+    sim = Simulation(cluster.positions, cluster.velocities, cluster.spins, model=model,
+                     observers=[ledger], contacts=contacts, **kwargs)
+    sim.prime()
+    if steps:
+        sim.run(steps)
+    return sim
+
+
+def gathered_forces(sim):
+    """Per-particle force and torque rebuilt from the per-contact rows: +fc on i, -fc on j."""
+    sel = sim.touching != 0
+    pi, pj = sim.pi[sel], sim.pj[sel]
+    f = np.zeros_like(sim.f)
+    t = np.zeros_like(sim.tau)
+    np.add.at(f, pi, sim.fc[sel])
+    np.add.at(f, pj, -sim.fc[sel])
+    np.add.at(t, pi, sim.ti[sel])
+    np.add.at(t, pj, sim.tj[sel])
+    return f, t
+
+
+def contact_torque_imbalance(sim):
+    """max over contacts of |(x_i - x_j) x F + T_i + T_j| / (|x_i - x_j| |F| + |T_i| + |T_j|)."""
+    sel = sim.touching != 0
+    if not np.any(sel):
+        return 0.0
+    pairs = np.stack([sim.pi[sel], sim.pj[sel]], axis=1)
+    r = sim.separations(pairs)
+    fc, ti, tj = sim.fc[sel], sim.ti[sel], sim.tj[sel]
+    net = np.cross(r, fc) + ti + tj
+    scale = (np.linalg.norm(r, axis=1) * np.linalg.norm(fc, axis=1) + np.linalg.norm(ti, axis=1)
+             + np.linalg.norm(tj, axis=1))
+    scale = np.maximum(scale, 1e-300)
+    return float(np.max(np.linalg.norm(net, axis=1) / scale))
+
+
+def _assert_close(a, b, scale, tol, what):
+    err = float(np.max(np.abs(np.asarray(a) - np.asarray(b)), initial=0.0))
+    assert err <= tol * scale, f"{what}: max difference {err:.3e} exceeds {tol:g} x {scale:.3e}"
+
+
+def _dissipation(records, model):
+    return {c: np.asarray(records["dissipated_" + c]) for c in model.dissipation_channels}
+
+
+class ContactModelContract:
+    """Subclass as ``TestSomething(ContactModelContract)`` and override the ``model`` fixture.
+
+    Class attributes a subclass may override:
+
+    ``velocity_scale``               typical relative impact speed [m/s] for the scenes (default 1)
+    ``pull_speed``                   separation speed [m/s] that surely breaks a fresh contact
+    ``max_examples``                 hypothesis examples per property (default 10)
+    ``max_cluster_size``             largest random cluster (default 50)
+    ``closure_tolerance``            relative ledger closure at the default dt (default 5e-3)
+    ``closure_order_ratio``          least closure(dt) / closure(dt/2) (default 2.5: ~O(dt^2))
+    ``angular_momentum_tolerance``   relative drift over 2000 steps (default 1e-6)
+    ``bad_parameters``               [(constructor kwargs, field name), ...] that must be refused
+    """
+
+    velocity_scale: ClassVar[float] = 1.0
+    pull_speed: ClassVar[float | None] = None
+    max_examples: ClassVar[int] = 10
+    max_cluster_size: ClassVar[int] = 50
+    closure_tolerance: ClassVar[float] = 5e-3
+    closure_order_ratio: ClassVar[float] = 2.5
+    angular_momentum_tolerance: ClassVar[float] = 1e-6
+    momentum_tolerance: ClassVar[float] = 1e-11
+    bad_parameters: ClassVar[tuple] = ()
+    derandomize: ClassVar[bool] = True
+
+    # ------------------------------------------------------------------ fixtures
+    @pytest.fixture
+    def model(self):
+        pytest.fail(f"{type(self).__name__} must override the `model` fixture of ContactModelContract")
+
+    @pytest.fixture
+    def model_variant(self, model):
+        """The same model class with other parameter values (default: the first float field x 1.5)."""
+        if attrs.has(type(model)):
+            for f in attrs.fields(type(model)):
+                value = getattr(model, f.name)
+                if isinstance(value, float) and f.init:
+                    return attrs.evolve(model, **{f.name: value * 1.5 if value else 0.5})
+        pytest.skip("no float attrs field to vary: override the `model_variant` fixture")
+
+    # ------------------------------------------------------------------ helpers
+    def hypothesis_settings(self, **overrides):
+        kw = dict(deadline=None, max_examples=self.max_examples, derandomize=self.derandomize,
+                  database=None, suppress_health_check=[HealthCheck.too_slow,
+                                                        HealthCheck.function_scoped_fixture])
+        kw.update(overrides)
+        return settings(**kw)
+
+    def cluster_strategy(self, model, max_size=None, **kw):
+        return clusters(model.radius, min_size=2, max_size=max_size or self.max_cluster_size,
+                        speed=self.velocity_scale, **kw)
+
+    def collision_strategy(self, model, **kw):
+        return two_body_collisions(model.radius, speed=self.velocity_scale, **kw)
+
+    def oblique_collision(self, model) -> Cluster:
+        """A fixed oblique, spinning collision (impact parameter 0.4 x 2 r0, speed ``velocity_scale``)."""
+        r0, v = model.radius, self.velocity_scale
+        x = np.array([[-1.01 * r0 * 0.9165, -0.4 * 1.01 * r0, 0.0], [1.01 * r0 * 0.9165, 0.4 * 1.01 * r0, 0.0]])
+        vel = np.array([[0.5 * v, 0.0, 0.1 * v], [-0.5 * v, 0.0, -0.1 * v]])
+        w = np.array([[0.0, 0.2, 1.0], [0.3, -0.5, 0.0]]) * (v / r0)
+        return Cluster(x, vel, w, np.zeros((0, 2), dtype=np.int64))
+
+    simulate = staticmethod(simulate)
+
+    # ------------------------------------------------------------------ static declarations
+    def test_declarations(self, model):
+        cls = type(model)
+        assert isinstance(model, ContactModel), f"{cls.__name__} does not derive from ContactModel"
+        assert "normal" in cls.effects, "effects must include 'normal'"
+        assert len(set(cls.effects)) == len(cls.effects), f"duplicate effects {cls.effects}"
+        for name in ("history_fields", "dissipation_channels", "stored_channels"):
+            v = getattr(cls, name)
+            assert len(set(v)) == len(v), f"duplicate names in {name}: {v}"
+        assert model.radius > 0 and math.isfinite(model.radius)
+        assert model.mass > 0 and math.isfinite(model.mass)
+        assert model.moment_of_inertia > 0
+        assert model.interaction_range() >= 2.0 * model.radius, "interaction_range() < 2 r0: contacts would never act"
+        assert 0 < model.default_dt() <= model.max_stable_dt(), (
+            f"default_dt {model.default_dt():.3g} s must lie in (0, max_stable_dt = {model.max_stable_dt():.3g} s]")
+        values = model.param_values()
+        bad = {k: v for k, v in values.items() if not (isinstance(v, float) and math.isfinite(v))}
+        assert not bad, f"param_values must be finite floats (ints or NaN change numba types / break): {bad}"
+        assert tuple(model.params()) == tuple(values.values())
+        with pytest.raises(ValueError, match="normal"):
+            model.check_effects([e for e in cls.effects if e != "normal"])
+        if cls.name and cls.name in registry.available("contact_models"):
+            assert registry.get_class("contact_models", cls.name) is cls, (
+                f"registry name {cls.name!r} resolves to another class")
+
+    # ------------------------------------------------------------------ momentum
+    def test_newton_third_law(self, model):
+        @self.hypothesis_settings()
+        @given(self.cluster_strategy(model))
+        def check(cluster):
+            sim = self.simulate(model, cluster)
+            p0 = sim.linear_momentum()
+            pscale = model.mass * float(np.sum(np.linalg.norm(cluster.velocities, axis=1))) + 1e-300
+            for _ in range(4):
+                sim.run(50)
+                f, t = gathered_forces(sim)
+                fscale = float(np.max(np.abs(sim.fc), initial=0.0)) + 1e-300
+                tscale = float(np.max(np.abs(np.concatenate([sim.ti, sim.tj])), initial=0.0)) + 1e-300
+                _assert_close(sim.f, f, fscale, 1e-12, "per-particle force != +fc on i, -fc on j")
+                _assert_close(sim.tau, t, tscale, 1e-12, "per-particle torque != ti on i + tj on j")
+                assert np.all(np.isfinite(sim.fc)), "non-finite contact force"
+                total = np.abs(sim.f.sum(axis=0)).max()
+                assert total <= 1e-12 * fscale * sim.n, f"sum of forces {total:.3e} N is not zero"
+                _assert_close(sim.linear_momentum(), p0, pscale, self.momentum_tolerance,
+                              "total linear momentum drifted")
+
+        check()
+
+    def test_angular_momentum(self, model):
+        @self.hypothesis_settings()
+        @given(self.cluster_strategy(model))
+        def check(cluster):
+            sim = self.simulate(model, cluster)
+            m, inertia = model.mass, model.moment_of_inertia
+            lscale = float(np.sum(m * np.linalg.norm(cluster.positions, axis=1) * np.linalg.norm(cluster.velocities, axis=1)
+                                  + inertia * np.linalg.norm(cluster.spins, axis=1))) + 1e-300
+            l0 = sim.angular_momentum()
+            worst = contact_torque_imbalance(sim)
+            for _ in range(4):
+                sim.run(500)
+                worst = max(worst, contact_torque_imbalance(sim))
+            assert worst <= 1e-9, (
+                f"per-contact torque imbalance |r x F + T_i + T_j| / scale = {worst:.3e}: the torques do not "
+                "balance the force couple (lever arm?)")
+            drift = float(np.max(np.abs(sim.angular_momentum() - l0)))
+            assert drift <= self.angular_momentum_tolerance * lscale, (
+                f"angular momentum drift {drift / lscale:.3e} (relative) over 2000 steps")
+
+        check()
+
+    # ------------------------------------------------------------------ range
+    def test_zero_force_beyond_range(self, model):
+        r0, dt = model.radius, model.default_dt()
+        reach = model.interaction_range()
+        skin = 0.1 * r0  # the Simulation default: these pairs are in the neighbour list
+        margin = 0.01 * r0
+        steps = 20
+        speed = 0.2 * margin / (steps * dt)
+
+        @self.hypothesis_settings()
+        @given(separated_pairs(r0, reach + margin, reach + 0.9 * skin, speed=speed))
+        def check(cluster):
+            sim = self.simulate(model, cluster)
+            assert len(sim.pi) == 1, "the pair should be in the neighbour list (within range + skin)"
+            for _ in range(4):
+                assert len(sim.contacts()) == 0, "contact made beyond interaction_range()"
+                assert np.all(sim.f == 0.0) and np.all(sim.tau == 0.0), (
+                    f"force {sim.f[0]} N / torque {sim.tau[0]} N m between monomers farther apart than "
+                    f"interaction_range() = {reach:.6g} m")
+                sim.run(steps // 4)
+
+        check()
+
+    def test_contact_released_beyond_range(self, model):
+        r0 = model.radius
+        reach = model.interaction_range()
+        v = self.pull_speed or 20.0 * self.velocity_scale
+        rng = np.random.default_rng(1)
+        for _ in range(3):
+            u = rng.normal(size=3)
+            u /= np.linalg.norm(u)
+            x = np.array([r0 * u, -r0 * u])
+            vel = np.array([0.5 * v * u, -0.5 * v * u])
+            cl = Cluster(x, vel, np.zeros((2, 3)), np.array([[0, 1]]))
+            sim = self.simulate(model, cl)
+            assert len(sim.contacts()) == 1, "a seeded contact at d = 2 r0 was not created"
+            for _ in range(100000):
+                sim.run(1)
+                if np.linalg.norm(sim.x[0] - sim.x[1]) > reach:
+                    break
+            else:
+                pytest.fail(f"the pair did not separate at {v} m/s; set a larger pull_speed")
+            sim.run(2)
+            assert len(sim.contacts()) == 0, f"contact still listed at d > interaction_range() = {reach:.6g} m"
+            assert np.all(sim.f == 0.0) and np.all(sim.tau == 0.0), (
+                f"force {sim.f[0]} N acts beyond interaction_range() = {reach:.6g} m")
+
+    # ------------------------------------------------------------------ symmetry
+    def test_swap_symmetry(self, model):
+        @self.hypothesis_settings()
+        @given(self.cluster_strategy(model, max_size=30))
+        def check(cluster):
+            rng = np.random.default_rng(cluster.seed)
+            perm = rng.permutation(cluster.n)
+            if cluster.n == 2 or rng.random() < 0.5:
+                perm = np.arange(cluster.n)[::-1].copy()  # every pair swaps its roles i <-> j
+            a = self.simulate(model, cluster, 300)
+            b = self.simulate(model, cluster.permuted(perm), 300)
+            fs = float(np.max(np.abs(a.f), initial=0.0)) + 1e-300
+            ts = float(np.max(np.abs(a.tau), initial=0.0)) + 1e-300
+            _assert_close(b.x, a.x[perm], model.radius, 1e-9, "positions after renumbering")
+            _assert_close(b.f, a.f[perm], fs, 1e-7, "forces after renumbering")
+            _assert_close(b.tau, a.tau[perm], ts, 1e-7, "torques after renumbering")
+            ea, eb = a.energies(), b.energies()
+            es = max(abs(v) for v in ea.values()) + 1e-300
+            for key in ea:
+                _assert_close(eb[key], ea[key], es, 1e-7, f"energy {key} after renumbering")
+
+        check()
+
+    def test_frame_invariance(self, model):
+        @self.hypothesis_settings()
+        @given(self.cluster_strategy(model, max_size=30))
+        def check(cluster):
+            rng = np.random.default_rng(cluster.seed + 1)
+            q = random_rotation(rng)
+            shift = rng.normal(size=3) * 10 * model.radius
+            a = self.simulate(model, cluster, 300)
+            b = self.simulate(model, cluster.transformed(q, shift), 300)
+            fs = float(np.max(np.abs(a.f), initial=0.0)) + 1e-300
+            ts = float(np.max(np.abs(a.tau), initial=0.0)) + 1e-300
+            _assert_close(b.x, a.x @ q.T + shift, model.radius, 1e-8, "positions in the rotated frame")
+            _assert_close(b.f, a.f @ q.T, fs, 1e-6, "forces in the rotated frame")
+            _assert_close(b.tau, a.tau @ q.T, ts, 1e-6, "torques in the rotated frame")
+            ea, eb = a.energies(), b.energies()
+            es = max(abs(v) for v in ea.values()) + 1e-300
+            for key in ea:
+                _assert_close(eb[key], ea[key], es, 1e-6, f"energy {key} in the rotated frame")
+
+        check()
+
+    # ------------------------------------------------------------------ energy
+    def _check_monotone(self, model, sim):
+        rec = sim.observers[0].records
+        chans = _dissipation(rec, model)
+        scale = max(max(abs(v) for v in rec[k]) for k in rec if k not in ("step", "time")) + 1e-300
+        for c, d in chans.items():
+            assert np.min(d) >= -1e-10 * scale, f"dissipated_{c} went negative: {np.min(d):.3e} J"
+            if len(d) > 1:
+                worst = float(np.min(np.diff(d)))
+                k = int(np.argmin(np.diff(d)))
+                assert worst >= -1e-10 * scale, (
+                    f"dissipated_{c} decreased by {-worst:.3e} J (scale {scale:.3e} J) between steps "
+                    f"{rec['step'][k]} and {rec['step'][k + 1]}")
+
+    def test_dissipation_monotone_collisions(self, model):
+        @self.hypothesis_settings()
+        @given(self.collision_strategy(model))
+        def check(cluster):
+            sim = self.simulate(model, cluster, 1500, every=3)
+            self._check_monotone(model, sim)
+
+        check()
+
+    def test_dissipation_monotone_clusters(self, model):
+        @self.hypothesis_settings()
+        @given(self.cluster_strategy(model, max_size=20))
+        def check(cluster):
+            sim = self.simulate(model, cluster, 600, every=3)
+            self._check_monotone(model, sim)
+
+        check()
+
+    def test_ledger_closure(self, model):
+        cl = self.oblique_collision(model)
+        dt = model.default_dt()
+        steps = 3000
+        errs = []
+        for f in (1, 2):
+            sim = self.simulate(model, cl, steps * f, every=5 * f, dt=dt / f)
+            led = sim.observers[0]
+            errs.append(led.closure_error())
+            if f == 1:
+                d = _dissipation(led.records, model)
+                assert sum(v[-1] for v in d.values()) > 0, "the test collision dissipated nothing"
+        assert errs[0] <= self.closure_tolerance, (
+            f"ledger closure error {errs[0]:.3e} > {self.closure_tolerance:g} at dt = {dt:.3g} s")
+        if errs[0] > 1e-9:
+            assert errs[0] / max(errs[1], 1e-300) >= self.closure_order_ratio, (
+                f"closure error {errs[0]:.3e} at dt and {errs[1]:.3e} at dt/2: falls by "
+                f"{errs[0] / max(errs[1], 1e-300):.2f} < {self.closure_order_ratio} (a leak, not a Verlet error)")
+
+        @self.hypothesis_settings()
+        @given(self.collision_strategy(model))
+        def check(cluster):
+            sim = self.simulate(model, cluster, 2000, every=5)
+            err = sim.observers[0].closure_error()
+            assert err <= self.closure_tolerance, f"ledger closure error {err:.3e} > {self.closure_tolerance:g}"
+
+        check()
+
+    # ------------------------------------------------------------------ history
+    def test_history_across_rebuilds(self, model):
+        r0 = model.radius
+
+        @self.hypothesis_settings()
+        @given(self.cluster_strategy(model, max_size=20))
+        def check(cluster):
+            a = self.simulate(model, cluster, 300, skin=1e-5 * r0)
+            b = self.simulate(model, cluster, 300, skin=1.0 * r0)
+            assert a.counters[builder.C_REBUILDS] >= 5, (
+                f"the tiny-skin run rebuilt its neighbour list only {a.counters[builder.C_REBUILDS]} times")
+            assert b.counters[builder.C_REBUILDS] < a.counters[builder.C_REBUILDS]
+            for name, tol, scale in (("x", 1e-12, r0), ("v", 1e-12, None), ("w", 1e-12, None)):
+                u, w = getattr(a, name), getattr(b, name)
+                s = scale or float(np.max(np.abs(u), initial=0.0)) + 1e-300
+                _assert_close(u, w, s, tol, f"{name} with and without neighbour rebuilds")
+            ha, hb = a.contact_history(), b.contact_history()
+            assert np.array_equal(ha["i"], hb["i"]) and np.array_equal(ha["j"], hb["j"]), (
+                "contact lists differ with and without rebuilds")
+            for key in ha:
+                s = float(np.max(np.abs(ha[key]), initial=0.0)) + 1e-300
+                _assert_close(ha[key], hb[key], s, 1e-12, f"history column {key!r} across rebuilds")
+
+        check()
+
+    # ------------------------------------------------------------------ compilation
+    def test_one_compile_per_effect_set(self, model, model_variant, monkeypatch):
+        cls = type(model)
+        calls = []
+        original = cls.build_pair_kernel
+
+        def counting(self_, effects, *args, **kwargs):
+            calls.append(frozenset(effects))
+            return original(self_, effects, *args, **kwargs)
+
+        monkeypatch.setattr(cls, "build_pair_kernel", counting)
+        cl = self.oblique_collision(model)
+        s1 = self.simulate(model, cl, 5)
+        sigs = len(s1._advance.signatures)
+        s2 = self.simulate(model_variant, cl, 5)
+        s3 = self.simulate(model, cl, 5)
+        assert len(calls) <= 1, f"build_pair_kernel called {len(calls)} times for one effect set"
+        assert s1._advance is s2._advance is s3._advance, "a second scene built a new compiled step"
+        assert len(s1._advance.signatures) == sigs, (
+            "other parameter values made numba compile a new signature (param_values types changed?)")
+        full = frozenset(cls.effects)
+        assert _pair_kernel(model, full, True) is _pair_kernel(model_variant, full, True)
+        assert _energy_pass(model, full) is _energy_pass(model_variant, full)
+        if len(cls.effects) > 1:
+            only = frozenset({"normal"})
+            assert _pair_kernel(model, only, True) is not _pair_kernel(model, full, True)
+            assert _pair_kernel(model, only, True) is _pair_kernel(model, only, True)
+
+    # ------------------------------------------------------------------ validation
+    def test_bad_parameters(self, model):
+        cls = type(model)
+        cases = list(self.bad_parameters)
+        if attrs.has(cls):
+            for f in attrs.fields(cls):
+                if f.init and isinstance(getattr(model, f.name), float):
+                    cases.append(({f.name: float("nan")}, f.name))
+        if not cases:
+            pytest.skip("no float fields and no bad_parameters declared")
+        for kwargs, field in cases:
+            with pytest.raises(ValueError, match=field):
+                if attrs.has(cls):
+                    attrs.evolve(model, **kwargs)
+                else:
+                    cls(**kwargs)
+
+    def test_relative_velocity_declared(self, model):
+        if type(model).uses_relative_velocity:
+            pytest.skip("model declares uses_relative_velocity = True: the engine passes the real dv")
+        effects = model.check_effects(None)
+        pair = model.build_pair_kernel(effects, True)
+        p = model.params()
+        r0, dt = model.radius, model.default_dt()
+        out = []
+        for dv in ((0.0, 0.0, 0.0), (-self.velocity_scale, 0.3 * self.velocity_scale, 0.0)):
+            nh = max(len(model.history_fields), 1)
+            hist = np.zeros((1, nh))
+            fc, ti, tj = np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3))
+            diss = np.zeros((1, max(len(model.dissipation_channels), 1)))
+            t = 0
+            for step in range(3):
+                d = 2 * r0 * (1 - 1e-3 * step)
+                t = pair(p, 0, t, hist, d, 0.0, 0.0, dv[0], dv[1], dv[2], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                         dt, fc, ti, tj, diss, 0)
+            out.append((fc.copy(), ti.copy(), tj.copy(), hist.copy()))
+        for a, b in zip(*out):
+            assert np.array_equal(a, b), (
+                "the pair kernel reads dv but declares uses_relative_velocity = False (the engine passes 0)")
