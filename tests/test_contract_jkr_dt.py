@@ -14,10 +14,10 @@ class TestJKRDTContract(ContactModelContract):
         (dict(twist_shear="double"), "twist_shear"),
     )
 
-    @pytest.fixture(scope="class")
+    @pytest.fixture
     def model(self):
         return gf.JKRDominikTielens(material="ice")
 
-    @pytest.fixture(scope="class")
+    @pytest.fixture
     def model_variant(self):
         return gf.JKRDominikTielens(material=gf.material("ice", surface_energy=0.2), damping_coefficient=0.05)

@@ -1,0 +1,132 @@
+"""Engine guarantees: determinism, output-independence, specialisation, bad input."""
+
+import numpy as np
+import pytest
+from numba.core.errors import TypingError
+
+import granular_fw as gf
+from granular_fw.contact.jkr_dt import JKRDominikTielens
+from granular_fw.observe.h5md import H5MDWriter
+from granular_fw.observe.ledger import EnergyLedger
+from granular_fw.observe.virial import VirialStress
+from conftest import random_tree
+
+MODEL = JKRDominikTielens(material="ice")
+R0 = MODEL.radius
+
+
+def scene(n=30, seed=2, **kw):
+    x, bonds = random_tree(n, seed, R0, gap=MODEL.constants.delta0)
+    rng = np.random.default_rng(seed)
+    v = rng.normal(scale=1.0, size=x.shape)
+    w = rng.normal(scale=1e7, size=x.shape)
+    return gf.Simulation(x, v, w, model=kw.pop("model", MODEL), contacts=bonds, **kw)
+
+
+def state(sim):
+    return np.concatenate([sim.x.ravel(), sim.v.ravel(), sim.w.ravel()])
+
+
+def test_bitwise_reproducible_and_output_independent(tmp_path):
+    a = scene().run(2000)
+    b = scene().run(2000)
+    assert np.array_equal(state(a), state(b))
+    # observers (ledger + virial compiled in, chunked runs, file output) do not change the trajectory
+    c = scene(boundary="open", observers=[EnergyLedger(every=7), H5MDWriter(tmp_path / "o.h5", every=333)])
+    c.run(1000).run(1000)
+    assert np.array_equal(state(a), state(c))
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_thread_count_independent(threads):
+    # the parallel build; reductions are chunked in a fixed order, so results equal for any thread count
+    ref = scene(parallel=True, threads=1).run(500)
+    other = scene(parallel=True, threads=threads).run(500)
+    serial = scene(parallel=False).run(500)
+    assert np.array_equal(state(ref), state(other))
+    assert np.array_equal(state(ref), state(serial))
+
+
+class BrokenRolling(JKRDominikTielens):
+    """A rolling law that cannot even be typed: proves the disabled effect is never compiled."""
+
+    @staticmethod
+    def _bad(p, ni, nj):
+        return p.this_field_does_not_exist
+
+    from numba import njit as _nj
+
+    rolling_torque = staticmethod(_nj(_bad.__func__ if hasattr(_bad, "__func__") else _bad))
+    rolling_yield = rolling_torque
+    rolling_energy = rolling_torque
+
+
+def test_disabled_effects_are_not_compiled():
+    eff = ("normal", "damping", "sliding")
+    broken = BrokenRolling(material="ice")
+    a = scene(model=broken, effects=eff).run(300)  # compiles: rolling and twisting code is absent
+    b = scene(model=MODEL, effects=eff).run(300)
+    assert np.array_equal(state(a), state(b))
+    with pytest.raises(TypingError):
+        scene(model=broken).run(1)
+    # the normal forces alone do not depend on which tangential effects are compiled in
+    s1 = scene(effects=("normal",))
+    s2 = scene(effects=("normal", "rolling", "twisting"))
+    s1.prime()
+    s2.prime()
+    assert np.array_equal(s1.f, s2.f)
+
+
+def test_parameter_change_does_not_recompile():
+    from granular_fw.engine.builder import build_advance
+
+    scene().run(10)
+    before = build_advance.cache_info().currsize
+    soft = JKRDominikTielens(material=gf.material("ice", surface_energy=0.05), damping_coefficient=0.2)
+    sim = scene(model=soft, dt=0.5 * MODEL.default_dt())
+    sim.run(10)
+    assert build_advance.cache_info().currsize == before
+    assert len(sim._advance.signatures) == 1
+
+
+@pytest.mark.parametrize("kw,match", [
+    (dict(dt=-1.0), "dt"), (dict(dt=1e-9), "stable range"), (dict(skin=0.0), "skin"),
+    (dict(effects=("normal", "gravity")), "gravity"), (dict(effects=("rolling",)), "normal"),
+    (dict(model="no_such_model"), "jkr_dt"), (dict(boundary="nope"), "moving_periodic"),
+])
+def test_bad_input_is_refused(kw, match):
+    with pytest.raises((ValueError, KeyError), match=match):
+        scene(**kw)
+
+
+def test_bad_arrays_are_refused():
+    with pytest.raises(ValueError, match="positions"):
+        gf.Simulation([[0, 0, np.nan]], model=MODEL)
+    with pytest.raises(ValueError, match=r"velocities must have shape"):
+        gf.Simulation([[0, 0, 0]], [[0, 0]], model=MODEL)
+    with pytest.raises(ValueError, match="twice the cutoff"):
+        gf.Simulation([[0, 0, 0]], model=MODEL, boundary=gf.Periodic((3 * R0, 1e-5, 1e-5)))
+    with pytest.raises(ValueError, match="poisson_ratio"):
+        JKRDominikTielens(material=gf.Material(radius=1e-7, density=1000, surface_energy=0.1, youngs_modulus=7e9,
+                                               poisson_ratio=0.7, critical_rolling_displacement=8e-10))
+    with pytest.raises(ValueError, match="damping_coefficient"):
+        JKRDominikTielens(damping_coefficient=-1)
+
+
+def test_blow_up_is_reported_not_silent():
+    sim = scene()
+    sim.run(10)
+    sim.v[3, 0] = np.inf  # what an unstable step produces
+    with pytest.raises(FloatingPointError, match="non-finite"):
+        sim.run(10)
+
+
+def test_virial_observer_periodic(tmp_path):
+    L = 12 * R0
+    x = np.array([[0.0, 0, 0], [2 * R0 - MODEL.constants.delta0, 0, 0]])
+    vs = VirialStress(every=10)
+    sim = gf.Simulation(x, model=MODEL, boundary=gf.Periodic((L, L, L)), contacts=[(0, 1)], observers=[vs])
+    sim.run(100)
+    p = sim.pressure_tensor()
+    assert p.shape == (3, 3) and np.all(np.isfinite(p))
+    assert len(vs.records["tensile_stress"]) == 10
