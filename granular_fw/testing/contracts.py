@@ -322,8 +322,10 @@ class ContactModelContract:
         check()
 
     def test_frame_invariance(self, model):
+        # bonds 1e-6 beyond 2 r0: rounding must not decide whether a seeded pair is d <= 2 r0 (see
+        # test_seeded_contact_rounding for why that matters at present)
         @self.hypothesis_settings()
-        @given(self.cluster_strategy(model, max_size=30))
+        @given(self.cluster_strategy(model, max_size=30, bond_distance=2.0 * (1 + 1e-6) * model.radius))
         def check(cluster):
             rng = np.random.default_rng(cluster.seed + 1)
             q = random_rotation(rng)
@@ -341,6 +343,27 @@ class ContactModelContract:
                 _assert_close(eb[key], ea[key], es, 1e-6, f"energy {key} in the rotated frame")
 
         check()
+
+    def test_seeded_contact_rounding(self, model):
+        """A seeded contact at d = 2 r0 must not depend on whether d rounds to just below or just above
+        2 r0 (hit-and-stick aggregates seed millions of such contacts)."""
+        r0, v = model.radius, self.velocity_scale
+        for vn, what in ((0.3 * v, "approaching"), (-0.3 * v, "separating")):
+            out = []
+            for eps in (-1e-13, 1e-13):
+                x = np.array([[0.0, 0.0, 0.0], [2 * r0 * (1 + eps), 0.0, 0.0]])
+                vel = np.array([[vn, 0.3 * v, 0.0], [-vn, 0.0, 0.0]])
+                sim = self.simulate(model, Cluster(x, vel, np.zeros((2, 3)), np.array([[0, 1]])), 50, every=1)
+                out.append(sim)
+            a, b = out
+            label = f"of a seeded, {what} contact at d = 2 r0 (1 -/+ 1e-13)"
+            fs = float(np.max(np.abs(a.f), initial=0.0)) + 1e-300
+            _assert_close(b.f, a.f, fs, 1e-6, "forces " + label)
+            ra, rb = a.observers[0].as_arrays(), b.observers[0].as_arrays()
+            es = max(float(np.max(np.abs(ra[k]))) for k in ra if k not in ("step", "time")) + 1e-300
+            for key in ra:
+                if key not in ("step", "time"):
+                    _assert_close(rb[key], ra[key], es, 1e-6, f"ledger {key} " + label)
 
     # ------------------------------------------------------------------ energy
     def _check_monotone(self, model, sim):

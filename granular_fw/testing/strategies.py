@@ -87,16 +87,17 @@ def random_rotation(rng) -> np.ndarray:
 
 
 @st.composite
-def clusters(draw, radius, min_size=2, max_size=50, speed=1.0, spin=None, zero_momentum=False):
-    """A random tree cluster of 2..50 monomers in contact (centre distance 2 r0, seeded contacts),
-    with Gaussian velocities (rms ``speed`` times a drawn factor in [0.05, 1]) and spins (rms
-    ``spin``, default speed / radius, times a drawn factor in [0, 1])."""
+def clusters(draw, radius, min_size=2, max_size=50, speed=1.0, spin=None, zero_momentum=False,
+             bond_distance=None):
+    """A random tree cluster of 2..50 monomers in contact (seeded contacts at centre distance
+    ``bond_distance``, default 2 r0), with Gaussian velocities (rms ``speed`` times a drawn factor in
+    [0.05, 1]) and spins (rms ``spin``, default speed / radius, times a drawn factor in [0, 1])."""
     n = draw(st.integers(min_size, max_size))
     seed = draw(st.integers(0, 2**32 - 1))
     vf = draw(st.floats(0.05, 1.0))
     wf = draw(st.floats(0.0, 1.0))
     rng = np.random.default_rng(seed)
-    x, bonds = random_tree(n, radius, rng)
+    x, bonds = random_tree(n, radius, rng, distance=bond_distance)
     v = rng.normal(size=(n, 3)) * speed * vf / np.sqrt(3.0)
     if zero_momentum:
         v -= v.mean(axis=0)

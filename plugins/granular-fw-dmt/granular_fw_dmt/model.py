@@ -37,7 +37,10 @@ lever arm d/2 on both sides so angular momentum is conserved to round-off::
     F_t,i = -k_t s,   T_i = T_j = -(d/2) n x F_t,i,   U_t = k_t |s|^2 / 2
 
 k_t = 8 G* a_eq (Mindlin's stiffness at the equilibrium contact radius a_eq = sqrt(R delta_eq), kept
-constant so that U_t is an exact potential). A Coulomb clip books the exact drop of U_t ("tangential").
+constant so that U_t is an exact potential). A Coulomb clip s = c t of the trial spring t = a + ds
+(a the carried old spring) books k_t (1 - c)(a.t + c|t|^2)/2 ("tangential"): the stored-energy drop
+less the trapezoid work velocity Verlet actually does, i.e. yield force x slip, not the larger
+k_t (|t|^2 - |s|^2)/2, whose excess k_t |t - s|^2/2 per step would leave an O(dt) ledger error.
 At breaking, the stored energy of the last state minus the trapezoid work of the last force and torques
 in this step is booked ("normal"), exactly as the reference model does.
 """
@@ -87,7 +90,7 @@ def normal_force(p, delta):
 
 @njit
 def normal_energy(p, delta):
-    """U_N = (8/15) E* sqrt(R) delta^(5/2) - F_a delta; -F_a delta for delta < 0 (dU/d delta = -F_N)."""
+    """U_N = (8/15) E* sqrt(R) delta^(5/2) - F_a delta; -F_a delta for delta < 0 (dU/d delta = F_N)."""
     u = -p.f_adh * delta
     if delta > 0.0:
         u += p.hertz_energy * delta * delta * math.sqrt(delta)
@@ -306,18 +309,26 @@ class DMTMindlin(ContactModel):
             tq = (0.0, 0.0, 0.0)
             if TANGENTIAL:
                 th = (thix + thjx, thiy + thjy, thiz + thjz)
+                carried = (0.0, 0.0, 0.0)
                 if not made:
-                    s = carry_spring(s, n, 0.5 * dot(th, n))
+                    carried = carry_spring(s, n, 0.5 * dot(th, n))
                     du = sub(scale(dt, (dvx, dvy, dvz)), scale(0.5 * d, cross(th, n)))
-                    s = add(s, axpy(-dot(du, n), n, du))
+                    s = add(carried, axpy(-dot(du, n), n, du))
                 smax = friction_limit(p, load) / p.k_t
                 s2 = dot(s, s)
                 if s2 > smax * smax:
-                    sn = math.sqrt(s2)
-                    clipped = scale(smax / sn, s)
+                    # Coulomb: s = c t with t the trial spring (carried old spring a plus the slip
+                    # increment), c = s_max/|t|. The trapezoid work of the spring force in this step
+                    # is -k (a + s).(t - a)/2 and the stored energy changes by k (|s|^2 - |a|^2)/2,
+                    # so the energy that leaves is k (1 - c)(a.t + c |t|^2)/2: yield force x slip,
+                    # >= 0 whenever |a| <= s_max (only a load drop with a slip reversal larger than
+                    # the spring in one step could make it negative; such a step books 0).
+                    c = smax / math.sqrt(s2)
                     if LEDGER:
-                        diss[row, 2] += 0.5 * p.k_t * (s2 - smax * smax)
-                    s = clipped
+                        dissipated = 0.5 * p.k_t * (1.0 - c) * (dot(carried, s) + c * s2)
+                        if dissipated > 0.0:
+                            diss[row, 2] += dissipated
+                    s = scale(c, s)
                 ft = scale(-p.k_t, s)
                 f = add(f, ft)
                 tq = scale(-0.5 * d, cross(n, ft))
