@@ -99,7 +99,7 @@ class Simulation:
         self.virial_on = "virial" in self.channels
         nd = len(self.model.dissipation_channels)
         self.diss_total = np.zeros(max(nd, 1))
-        self.work = np.zeros(4)
+        self.work = np.zeros(builder.WORK_SIZE)
         self.accum = np.zeros(builder.ACCUM_SIZE)
         nh = max(len(self.model.history_fields), 1)
         self.pi = np.zeros(0, dtype=np.int32)
@@ -118,6 +118,7 @@ class Simulation:
             raise ValueError(f"contacts must index particles 0..{n - 1}")
         self._advance = None
         self._primed = False
+        self._t0, self._s0 = 0.0, 0
 
     # ------------------------------------------------------------------ construction
     @property
@@ -158,35 +159,51 @@ class Simulation:
         first_half, second_half = self.integrator.build_kernels()
         advance_box, wrap = self.boundary.build_kernels()
         pair = _pair_kernel(self.model, self.effects, self.ledger_on)
-        self._advance = builder.build_advance(
+        self._advance, self._rebuild_fn = builder.build_advance(
             pair, first_half, second_half, advance_box, wrap, len(self.model.dissipation_channels),
             self.virial_on, self.ledger_on, self.model.uses_relative_velocity, self.parallel,
         )
         self._params = self.model.params()
 
-    def _call(self, nsteps, prime):
+    def _rebuild(self):
+        (self.pi, self.pj, self.pstart, self.touching, self.hist, self.fc, self.ti, self.tj,
+         self.inc_start, self.inc) = self._rebuild_fn(self.x, self.box, self.rc, self.pi, self.pj, self.pstart,
+                                                      self.touching, self.hist, self.fc, self.ti, self.tj)
+        self.disp[:] = 0.0
+        self.box_ref[:] = self.box
+        self.counters[builder.C_REBUILDS] += 1
+
+    def _call(self, nsteps, phase):
+        """Run ``nsteps`` compiled steps; Python only steps in to rebuild the neighbour list."""
         if self._advance is None:
             self._build()
         if self.threads is not None:
             numba.set_num_threads(int(self.threads))
         m = self.model
-        out = self._advance(
-            int(nsteps), bool(prime), self.dt, self._params, self.x, self.v, self.w, self.f, self.tau,
-            self.rot, self.disp, 1.0 / m.mass, 1.0 / m.moment_of_inertia, m.mass, self.box, self.box_ref,
-            self.rc, self.skin, self.pi, self.pj, self.pstart, self.touching, self.hist, self.fc, self.ti,
-            self.tj, self.inc_start, self.inc, self.diss_total, self.work, self.accum, self.counters,
-        )
-        (self.pi, self.pj, self.pstart, self.touching, self.hist, self.fc, self.ti, self.tj,
-         self.inc_start, self.inc) = out
-        self.time = self.step * self.dt if not hasattr(self, "_t0") else self._t0 + (self.step - self._s0) * self.dt
+        remaining = int(nsteps)
+        while True:
+            done, stopped = self._advance(
+                remaining, phase, self.dt, self._params, self.x, self.v, self.w, self.f, self.tau,
+                self.rot, self.disp, 1.0 / m.mass, 1.0 / m.moment_of_inertia, m.mass, self.box, self.box_ref,
+                self.skin, self.pi, self.pj, self.touching, self.hist, self.fc, self.ti,
+                self.tj, self.inc_start, self.inc, self.diss_total, self.work, self.accum, self.counters,
+            )
+            remaining -= done
+            if not stopped:
+                break
+            self._rebuild()
+            phase = 1  # finish the interrupted step with the new list
+        self.time = self._t0 + (self.step - self._s0) * self.dt
 
     def prime(self):
         """Build the pair list and evaluate the initial forces (done by the first ``run``)."""
         if self._primed:
             return
+        if self._advance is None:
+            self._build()
+        self.counters[builder.C_REBUILDS] = -1
+        self._rebuild()
         if self._seed is not None and len(self._seed):
-            # list the seeded pairs, then mark them for creation by the pair kernel
-            self._call(0, True)
             a = np.minimum(self._seed[:, 0], self._seed[:, 1])
             b = np.maximum(self._seed[:, 0], self._seed[:, 1])
             for i, j in zip(a, b):
@@ -194,23 +211,13 @@ class Simulation:
                 q = lo + np.searchsorted(self.pj[lo:hi], j)
                 if q >= hi or self.pj[q] != j:
                     raise ValueError(f"seeded contact ({i}, {j}) is farther apart than the interaction range")
-                if self.touching[q] == 0:
-                    self.touching[q] = 2
-            self.counters[builder.C_REBUILDS] = 0
-            self.disp[:] = 0.0
-            self._force_pass_only()
-        else:
-            self._call(0, True)
+                self.touching[q] = 2  # the pair kernel creates it (pointers along n_c) at the force pass
+        self._call(0, 2)
         self._primed = True
         for o in self.observers:
             o.attach(self)
         for o in self.observers:
             o.observe(self)
-
-    def _force_pass_only(self):
-        # a prime call that keeps the current list: pretend the list is fresh by forcing a rebuild
-        # (transfer keeps flags and history), then evaluate forces at rot = 0
-        self._call(0, True)
 
     # ------------------------------------------------------------------ running
     def run(self, steps: int, progress=None) -> "Simulation":
@@ -224,7 +231,7 @@ class Simulation:
             k = end - self.step
             for o in self.observers:
                 k = min(k, o.every - self.step % o.every)
-            self._call(k, False)
+            self._call(k, 0)
             self._check_finite()
             for o in self.observers:
                 if self.step % o.every == 0:

@@ -27,7 +27,8 @@ CHUNK = 512  # pairs or particles per reduction chunk (fixed: results do not dep
 # counters layout (int64)
 C_STEP, C_REBUILDS, C_LOST = 0, 1, 2
 # work layout (float64)
-W_BOUNDARY, W_SX, W_SY, W_SZ = 0, 1, 2, 3
+W_BOUNDARY, W_SX, W_SY, W_SZ, W_DL, W_EKJ = 0, 1, 2, 3, 4, 7
+WORK_SIZE = 8
 # accum layout (float64): running sums over steps of (virial / V) and (kinetic / V) for windowed
 # averages, the step count, and the last instantaneous raw sums; virial entry 3a+b is sum r_a f_b
 A_VIR, A_KIN, A_COUNT, A_VIR_LAST, A_KIN_LAST = 0, 9, 18, 19, 28
@@ -52,169 +53,173 @@ def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, viri
         ntouch = np.zeros(m, dtype=np.int8)
         nhist = np.zeros((m, hist.shape[1]))
         old_rows = np.empty((pi.shape[0], 9))
-        old_rows[:, 0:3] = fc
-        old_rows[:, 3:6] = ti
-        old_rows[:, 6:9] = tj
+        for q in range(pi.shape[0]):
+            for a in range(3):
+                old_rows[q, a] = fc[q, a]
+                old_rows[q, 3 + a] = ti[q, a]
+                old_rows[q, 6 + a] = tj[q, a]
         rows = np.zeros((m, 9))
         transfer(npi, npj, pj, pstart, touching, hist, ntouch, nhist, old_rows, rows)
         inc_start, inc = incidence(npi, npj, x.shape[0])
-        return (npi, npj, nstart, ntouch, nhist, np.ascontiguousarray(rows[:, 0:3]),
-                np.ascontiguousarray(rows[:, 3:6]), np.ascontiguousarray(rows[:, 6:9]), inc_start, inc)
+        nfc = np.empty((m, 3))
+        nti = np.empty((m, 3))
+        ntj = np.empty((m, 3))
+        for q in range(m):
+            for a in range(3):
+                nfc[q, a] = rows[q, a]
+                nti[q, a] = rows[q, 3 + a]
+                ntj[q, a] = rows[q, 6 + a]
+        return npi, npj, nstart, ntouch, nhist, nfc, nti, ntj, inc_start, inc
 
     @njit(parallel=PAR)
-    def advance(nsteps, prime, dt, p, x, v, w, f, tau, rot, disp, inv_m, inv_I, mass, box, box_ref,
-                rc, skin, pi, pj, pstart, touching, hist, fc, ti, tj, inc_start, inc,
+    def advance(nsteps, phase, dt, p, x, v, w, f, tau, rot, disp, inv_m, inv_I, mass, box, box_ref,
+                skin, pi, pj, touching, hist, fc, ti, tj, inc_start, inc,
                 diss_total, work, accum, counters):
+        """Run up to ``nsteps`` steps; returns (steps done, True if it stopped for a rebuild).
+
+        ``phase`` 0 starts a step; 1 resumes a step whose first half is done (after a rebuild);
+        2 only evaluates forces (initial state). The arrays are never reassigned here (numba's
+        parallel array analysis miscompiles reassignment in loops); the caller rebuilds between calls.
+        """
         n = x.shape[0]
         npc = (n + CHUNK - 1) // CHUNK
+        npair = pi.shape[0]
+        nch = (npair + CHUNK - 1) // CHUNK
         part_n = np.zeros((npc, 10))
-        nch = (pi.shape[0] + CHUNK - 1) // CHUNK
         part_d = np.zeros((max(nch, 1), ND))
         part_v = np.zeros((max(nch, 1), 12))
-        nsub = nsteps + (1 if prime else 0)
-        for s in range(nsub):
-            first = prime and s == 0
-            dL0 = 0.0
-            dL1 = 0.0
-            dL2 = 0.0
-            ekin_jump = 0.0
-            if not first:
+        done = 0
+        ph = phase
+        while True:
+            first = ph == 2
+            if ph == 0:
+                if done >= nsteps:
+                    break
                 # ---- first half: kick, drift, box motion, wrapping
                 L0 = box[0]
                 L1 = box[1]
                 L2 = box[2]
                 advance_box(box, dt)
-                dL0 = box[0] - L0
-                dL1 = box[1] - L1
-                dL2 = box[2] - L2
-                for c in prange(npc):
-                    dk = 0.0
-                    dmax = 0.0
-                    for i in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
-                        first_half(i, x, v, w, f, tau, rot, disp, inv_m, inv_I, dt)
-                        dk += wrap(i, x, v, box)
-                        d2 = disp[i, 0] ** 2 + disp[i, 1] ** 2 + disp[i, 2] ** 2
-                        if d2 > dmax:
-                            dmax = d2
-                    part_n[c, 0] = dk
-                    part_n[c, 1] = dmax
+                work[W_DL] = box[0] - L0
+                work[W_DL + 1] = box[1] - L1
+                work[W_DL + 2] = box[2] - L2
+                for c1 in prange(npc):
+                    dk1 = 0.0
+                    dmax1 = 0.0
+                    for i1 in range(c1 * CHUNK, min(n, (c1 + 1) * CHUNK)):
+                        first_half(i1, x, v, w, f, tau, rot, disp, inv_m, inv_I, dt)
+                        dk1 += wrap(i1, x, v, box)
+                        d21 = disp[i1, 0] ** 2 + disp[i1, 1] ** 2 + disp[i1, 2] ** 2
+                        if d21 > dmax1:
+                            dmax1 = d21
+                    part_n[c1, 0] = dk1
+                    part_n[c1, 1] = dmax1
+                ekj = 0.0
                 dmax = 0.0
                 for c in range(npc):
-                    ekin_jump += part_n[c, 0]
+                    ekj += part_n[c, 0]
                     dmax = max(dmax, part_n[c, 1])
+                work[W_EKJ] = ekj
                 moved = 2.0 * math.sqrt(dmax)
                 for a in range(3):
                     moved += abs(box[a] - box_ref[a])
-                need = moved > skin
-            else:
-                need = True
-            # ---- neighbour list
-            if need:
-                pi, pj, pstart, touching, hist, fc, ti, tj, inc_start, inc = rebuild(
-                    x, box, rc, pi, pj, pstart, touching, hist, fc, ti, tj)
-                for i in range(n):
-                    for a in range(3):
-                        disp[i, a] = 0.0
-                for a in range(3):
-                    box_ref[a] = box[a]
-                counters[C_REBUILDS] += 1
-                nch = (pi.shape[0] + CHUNK - 1) // CHUNK
-                part_d = np.zeros((max(nch, 1), ND))
-                part_v = np.zeros((max(nch, 1), 12))
-            npair = pi.shape[0]
+                if moved > skin:
+                    return done, True
+            ph = 0
             # ---- pair pass
-            for c in prange(nch):
-                for k in range(c * CHUNK, min(npair, (c + 1) * CHUNK)):
-                    i = pi[k]
-                    j = pj[k]
-                    dx, m0 = minimum_image(x[i, 0] - x[j, 0], box[0], box[3])
-                    dy, m1 = minimum_image(x[i, 1] - x[j, 1], box[1], box[4])
-                    dz, m2 = minimum_image(x[i, 2] - x[j, 2], box[2], box[5])
+            for c2 in prange(nch):
+                for k2 in range(c2 * CHUNK, min(npair, (c2 + 1) * CHUNK)):
+                    i2 = pi[k2]
+                    j2 = pj[k2]
+                    dx2, m02 = minimum_image(x[i2, 0] - x[j2, 0], box[0], box[3])
+                    dy2, m12 = minimum_image(x[i2, 1] - x[j2, 1], box[1], box[4])
+                    dz2, m22 = minimum_image(x[i2, 2] - x[j2, 2], box[2], box[5])
                     if USES_VEL:
-                        dvx = v[i, 0] - v[j, 0] - m0 * box[6]
-                        dvy = v[i, 1] - v[j, 1] - m1 * box[7]
-                        dvz = v[i, 2] - v[j, 2] - m2 * box[8]
+                        dvx2 = v[i2, 0] - v[j2, 0] - m02 * box[6]
+                        dvy2 = v[i2, 1] - v[j2, 1] - m12 * box[7]
+                        dvz2 = v[i2, 2] - v[j2, 2] - m22 * box[8]
                     else:
-                        dvx = 0.0
-                        dvy = 0.0
-                        dvz = 0.0
-                    t = pair(p, k, touching[k], hist, dx, dy, dz, dvx, dvy, dvz,
-                             rot[i, 0], rot[i, 1], rot[i, 2], rot[j, 0], rot[j, 1], rot[j, 2],
-                             dt, fc, ti, tj, part_d, c)
-                    touching[k] = t
-                    if t != 0:
+                        dvx2 = 0.0
+                        dvy2 = 0.0
+                        dvz2 = 0.0
+                    t2 = pair(p, k2, touching[k2], hist, dx2, dy2, dz2, dvx2, dvy2, dvz2,
+                             rot[i2, 0], rot[i2, 1], rot[i2, 2], rot[j2, 0], rot[j2, 1], rot[j2, 2],
+                             dt, fc, ti, tj, part_d, c2)
+                    touching[k2] = t2
+                    if t2 != 0:
                         if VIRIAL:
-                            part_v[c, 0] += dx * fc[k, 0]
-                            part_v[c, 1] += dx * fc[k, 1]
-                            part_v[c, 2] += dx * fc[k, 2]
-                            part_v[c, 3] += dy * fc[k, 0]
-                            part_v[c, 4] += dy * fc[k, 1]
-                            part_v[c, 5] += dy * fc[k, 2]
-                            part_v[c, 6] += dz * fc[k, 0]
-                            part_v[c, 7] += dz * fc[k, 1]
-                            part_v[c, 8] += dz * fc[k, 2]
+                            part_v[c2, 0] += dx2 * fc[k2, 0]
+                            part_v[c2, 1] += dx2 * fc[k2, 1]
+                            part_v[c2, 2] += dx2 * fc[k2, 2]
+                            part_v[c2, 3] += dy2 * fc[k2, 0]
+                            part_v[c2, 4] += dy2 * fc[k2, 1]
+                            part_v[c2, 5] += dy2 * fc[k2, 2]
+                            part_v[c2, 6] += dz2 * fc[k2, 0]
+                            part_v[c2, 7] += dz2 * fc[k2, 1]
+                            part_v[c2, 8] += dz2 * fc[k2, 2]
                         if LEDGER:
                             # dU/dL_a at fixed particle positions = sum over pairs of m_a f_a
-                            part_v[c, 9] += m0 * fc[k, 0]
-                            part_v[c, 10] += m1 * fc[k, 1]
-                            part_v[c, 11] += m2 * fc[k, 2]
+                            part_v[c2, 9] += m02 * fc[k2, 0]
+                            part_v[c2, 10] += m12 * fc[k2, 1]
+                            part_v[c2, 11] += m22 * fc[k2, 2]
             # ---- gather pass (deterministic order, no atomics)
-            for i in prange(n):
-                fx = 0.0
-                fy = 0.0
-                fz = 0.0
-                tx = 0.0
-                ty = 0.0
-                tz = 0.0
-                for e in range(inc_start[i], inc_start[i + 1]):
-                    code = inc[e]
-                    k = code >> 1
-                    if touching[k] != 0:
-                        if code & 1 == 0:
-                            fx += fc[k, 0]
-                            fy += fc[k, 1]
-                            fz += fc[k, 2]
-                            tx += ti[k, 0]
-                            ty += ti[k, 1]
-                            tz += ti[k, 2]
+            for i3 in prange(n):
+                fx3 = 0.0
+                fy3 = 0.0
+                fz3 = 0.0
+                tx3 = 0.0
+                ty3 = 0.0
+                tz3 = 0.0
+                for e3 in range(inc_start[i3], inc_start[i3 + 1]):
+                    code3 = inc[e3]
+                    k3 = code3 >> 1
+                    if touching[k3] != 0:
+                        if code3 & 1 == 0:
+                            fx3 += fc[k3, 0]
+                            fy3 += fc[k3, 1]
+                            fz3 += fc[k3, 2]
+                            tx3 += ti[k3, 0]
+                            ty3 += ti[k3, 1]
+                            tz3 += ti[k3, 2]
                         else:
-                            fx -= fc[k, 0]
-                            fy -= fc[k, 1]
-                            fz -= fc[k, 2]
-                            tx += tj[k, 0]
-                            ty += tj[k, 1]
-                            tz += tj[k, 2]
-                f[i, 0] = fx
-                f[i, 1] = fy
-                f[i, 2] = fz
-                tau[i, 0] = tx
-                tau[i, 1] = ty
-                tau[i, 2] = tz
+                            fx3 -= fc[k3, 0]
+                            fy3 -= fc[k3, 1]
+                            fz3 -= fc[k3, 2]
+                            tx3 += tj[k3, 0]
+                            ty3 += tj[k3, 1]
+                            tz3 += tj[k3, 2]
+                f[i3, 0] = fx3
+                f[i3, 1] = fy3
+                f[i3, 2] = fz3
+                tau[i3, 0] = tx3
+                tau[i3, 1] = ty3
+                tau[i3, 2] = tz3
             # ---- second half kick (+ kinetic tensor)
             if not first:
-                for c in prange(npc):
-                    k00 = 0.0
-                    k01 = 0.0
-                    k02 = 0.0
-                    k11 = 0.0
-                    k12 = 0.0
-                    k22 = 0.0
-                    for i in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
-                        second_half(i, v, w, f, tau, inv_m, inv_I, dt)
+                for c4 in prange(npc):
+                    q004 = 0.0
+                    q014 = 0.0
+                    q024 = 0.0
+                    q114 = 0.0
+                    q124 = 0.0
+                    q224 = 0.0
+                    for i4 in range(c4 * CHUNK, min(n, (c4 + 1) * CHUNK)):
+                        second_half(i4, v, w, f, tau, inv_m, inv_I, dt)
                         if VIRIAL:
-                            k00 += v[i, 0] * v[i, 0]
-                            k01 += v[i, 0] * v[i, 1]
-                            k02 += v[i, 0] * v[i, 2]
-                            k11 += v[i, 1] * v[i, 1]
-                            k12 += v[i, 1] * v[i, 2]
-                            k22 += v[i, 2] * v[i, 2]
-                    part_n[c, 2] = k00
-                    part_n[c, 3] = k01
-                    part_n[c, 4] = k02
-                    part_n[c, 5] = k11
-                    part_n[c, 6] = k12
-                    part_n[c, 7] = k22
+                            q004 += v[i4, 0] * v[i4, 0]
+                            q014 += v[i4, 0] * v[i4, 1]
+                            q024 += v[i4, 0] * v[i4, 2]
+                            q114 += v[i4, 1] * v[i4, 1]
+                            q124 += v[i4, 1] * v[i4, 2]
+                            q224 += v[i4, 2] * v[i4, 2]
+                    part_n[c4, 2] = q004
+                    part_n[c4, 3] = q014
+                    part_n[c4, 4] = q024
+                    part_n[c4, 5] = q114
+                    part_n[c4, 6] = q124
+                    part_n[c4, 7] = q224
                 counters[C_STEP] += 1
+                done += 1
             # ---- serial reductions
             if LEDGER:
                 for c in range(nch):
@@ -228,8 +233,8 @@ def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, viri
                     sy += part_v[c, 10]
                     sz += part_v[c, 11]
                 if not first:
-                    work[W_BOUNDARY] += (0.5 * (work[W_SX] + sx) * dL0 + 0.5 * (work[W_SY] + sy) * dL1
-                                         + 0.5 * (work[W_SZ] + sz) * dL2 + mass * ekin_jump)
+                    work[W_BOUNDARY] += (0.5 * (work[W_SX] + sx) * work[W_DL] + 0.5 * (work[W_SY] + sy) * work[W_DL + 1]
+                                         + 0.5 * (work[W_SZ] + sz) * work[W_DL + 2] + mass * work[W_EKJ])
                 work[W_SX] = sx
                 work[W_SY] = sy
                 work[W_SZ] = sz
@@ -284,9 +289,11 @@ def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, viri
                     part_d[c, q] = 0.0
                 for q in range(12):
                     part_v[c, q] = 0.0
-        return pi, pj, pstart, touching, hist, fc, ti, tj, inc_start, inc
+            if first:
+                break
+        return done, False
 
-    return advance
+    return advance, rebuild
 
 
 @functools.cache
