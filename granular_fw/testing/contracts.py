@@ -406,7 +406,7 @@ class ContactModelContract:
             sim = self.simulate(model, cl, steps * f, every=5 * f, dt=dt / f)
             led = sim.observers[0]
             errs.append(led.closure_error())
-            if f == 1:
+            if f == 1 and model.dissipation_channels:
                 d = _dissipation(led.records, model)
                 assert sum(v[-1] for v in d.values()) > 0, "the test collision dissipated nothing"
         assert errs[0] <= self.closure_tolerance, (
