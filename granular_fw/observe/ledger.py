@@ -37,6 +37,8 @@ class EnergyLedger(Observer):
         e = sim.energies()
         e["step"] = sim.step
         e["time"] = sim.time
+        if all(sim.periodic):
+            e["filling_factor"] = sim.filling_factor()
         for k, v in e.items():
             self.records.setdefault(k, []).append(v)
 
@@ -47,7 +49,7 @@ class EnergyLedger(Observer):
         """max |E_total(t) - E_total(0)| relative to the largest single channel magnitude seen."""
         a = self.as_arrays()
         tot = a["total"]
-        scale = max(np.max(np.abs(v)) for k, v in a.items() if k not in ("step", "time", "total"))
+        scale = max(np.max(np.abs(v)) for k, v in a.items() if k not in ("step", "time", "total", "filling_factor"))
         return float(np.max(np.abs(tot - tot[0])) / max(scale, 1e-300))
 
     def state_dict(self):

@@ -34,8 +34,8 @@ class VirialStress(Observer):
     _last_phi: float = attrs.field(default=math.nan, alias="_last_phi")
 
     def attach(self, sim):
-        sim.take_window()  # discard sums from before the first record
-        self._last_phi = sim.filling_factor() if all(sim.periodic) else math.nan
+        if sim.step == 0 or math.isnan(self._last_phi):
+            self._last_phi = sim.filling_factor() if all(sim.periodic) else math.nan
 
     def observe(self, sim):
         mean, count = sim.take_window()
@@ -51,6 +51,7 @@ class VirialStress(Observer):
         rec.setdefault("filling_factor", []).append(phi)
         rec.setdefault("window_phi_change", []).append(abs(phi - self._last_phi) / self._last_phi if self._last_phi else math.nan)
         rec.setdefault("box_lengths", []).append(sim.box[0:3].copy())
+        rec.setdefault("window_steps", []).append(count)
         self._last_phi = phi
 
     def as_arrays(self):

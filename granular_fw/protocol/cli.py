@@ -1,0 +1,99 @@
+"""``granular-fw tensile`` and ``granular-fw compress``."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+OPTIONS = [
+    # (flag, config key, type, help)
+    ("--n", "n", int, "number of monomers (power of two)"),
+    ("--phi-init", "phi_init", float, "filling factor at the end of compression"),
+    ("--material", "material", str, "ice or silicate"),
+    ("--radius", "radius", "length", "monomer radius, e.g. 0.1um"),
+    ("--gamma", "surface_energy", float, "surface energy [J m^-2]"),
+    ("--xi-crit", "critical_rolling_displacement", "length", "critical rolling displacement, e.g. 8A or 0.8nm"),
+    ("--k-n", "damping_coefficient", float, "normal damping coefficient k_n (T19 Eq. 5)"),
+    ("--v-b", "boundary_speed", float, "stretching boundary speed [m/s]"),
+    ("--compression-rate", "compression_rate", float, "compression rate C_v (dL/dt = -C_v L / t_c)"),
+    ("--seed", "seed", int, "BCCA seed"),
+    ("--threads", "threads", int, "numba threads"),
+    ("--window", "window", int, "stress averaging window [steps]"),
+    ("--relax-steps", "relax_steps", int, "relaxation steps between compression and stretching"),
+]
+
+
+def _length(text):
+    from ..aggregates.io import parse_length
+
+    t = text.strip().replace("Å", "A")
+    if t.endswith("A") and not t.endswith("um"):
+        return float(t[:-1]) * 1e-10
+    return parse_length(t)
+
+
+def _config(args):
+    from .tensile import TensileConfig
+
+    given = {}
+    for flag, key, typ, _ in OPTIONS:
+        val = getattr(args, key)
+        if val is not None:
+            given[key] = _length(val) if typ == "length" else val
+    if args.config:
+        return TensileConfig.from_toml(args.config, **given)
+    return TensileConfig.from_mapping(given)
+
+
+def _add_options(sp):
+    sp.add_argument("--config", help="TOML file with any of the options (unknown keys are errors)")
+    for flag, key, typ, hlp in OPTIONS:
+        sp.add_argument(flag, dest=key, type=str if typ == "length" else typ, default=None, help=hlp)
+
+
+def _cmd_tensile(args):
+    from ..physics import tensile_strength_eq33
+    from .tensile import run_tensile
+
+    cfg = _config(args)
+    res = run_tensile(cfg, out=args.out, checkpoint_every=args.checkpoint_every, resume=not args.fresh)
+    print(f"tensile strength P_max = {res['tensile_strength_Pa']:.4g} Pa at phi = {res['phi_at_peak']:.4g} "
+          f"({res['phi_at_peak_over_phi_init']:.3f} phi_init)")
+    print(f"Eq. 33 (0.12 F_c/r0^2 phi_init^1.8) = {res['eq33_prediction_Pa']:.4g} Pa; ratio {res['ratio_to_eq33']:.3f}")
+    print(f"compressive strength (Eq. 9, E_roll of T19) at phi_init = {res['compressive_strength_eq9_Pa']:.4g} Pa")
+    print(f"{res['steps']} steps, {res['particle_steps']:.3g} particle-steps, {res['wall_time_s']:.1f} s; "
+          f"wrote {args.out} and {', '.join(res.get('plots', []))}")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({k: v for k, v in res.items() if k != "plots"}, fh, indent=2)
+    return 0
+
+
+def _cmd_compress(args):
+    from .tensile import run_compress
+
+    cfg = _config(args)
+    targets = args.targets or [cfg.phi_init]
+    cfg = cfg.__class__(**{**__import__("attrs").asdict(cfg), "phi_init": max(targets)})
+    res = run_compress(cfg, targets, out=args.out)
+    r = res["records"]
+    print(f"{'phi':>10} {'P [Pa]':>12}")
+    for phi, p in zip(r["filling_factor"], r["pressure"]):
+        print(f"{phi:10.4g} {p:12.4g}")
+    print(f"wrote {args.out} and {res['plot']} ({res['steps']} steps, {res['wall_time_s']:.1f} s)")
+    return 0
+
+
+def register(sub):
+    sp = sub.add_parser("tensile", help="BCCA -> compression -> stretching: the tensile strength (main job)")
+    _add_options(sp)
+    sp.add_argument("--out", default="tensile.h5", help="H5MD output path")
+    sp.add_argument("--checkpoint-every", type=int, default=None, help="checkpoint interval [steps]")
+    sp.add_argument("--fresh", action="store_true", help="ignore an existing checkpoint")
+    sp.add_argument("--json", help="also write the results as JSON")
+    sp.set_defaults(func=_cmd_tensile)
+    sp = sub.add_parser("compress", help="static compression only: P(phi) with Eq. 9")
+    _add_options(sp)
+    sp.add_argument("--targets", type=float, nargs="*", help="filling factors to reach (default phi_init)")
+    sp.add_argument("--out", default="compress.h5")
+    sp.set_defaults(func=_cmd_compress)

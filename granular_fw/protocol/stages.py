@@ -1,0 +1,229 @@
+"""Compress, Stretch and Relax stages (Kataoka et al. 2013b compression; T19 section 2.4 stretching)."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import ClassVar
+
+import attrs
+import numpy as np
+
+from ..physics import sound_speed_eq10
+from .base import Protocol
+
+
+class PhysicsWarning(UserWarning):
+    """A setting that makes the run non-static (too fast for the sound speed)."""
+
+
+class PercolationError(RuntimeError):
+    """The network does not span the box along the stretching axis."""
+
+
+def _pos_int(instance, attribute, value):
+    if not (isinstance(value, int) and value >= 1):
+        raise ValueError(f"{attribute.name} must be an integer >= 1, got {value!r}")
+
+
+def _set_rates(sim, speed=(0.0, 0.0, 0.0), strain=(0.0, 0.0, 0.0)):
+    for a in range(3):
+        sim.box[9 + a] = speed[a]
+        sim.box[12 + a] = strain[a]
+
+
+@attrs.define
+class Compress(Protocol):
+    """Static isotropic compression: all three periodic edges shrink at the strain rate
+    dL/dt = -min(C_v / t_c, 2 beta c_s,eff(phi) / L) L (Kataoka et al. 2013b use a constant C_v; the
+    optional sound-speed cap keeps the face speed |dL/dt|/2 below beta c_s,eff). At every target
+    filling factor the full state is snapshotted (``context["snapshot"](sim, phi)``), so one compression
+    serves a whole phi_init sweep. Stops at the largest target."""
+
+    name: ClassVar[str] = "compress"
+    targets: tuple = attrs.field(converter=lambda t: tuple(sorted(float(x) for x in np.atleast_1d(t))))
+    rate: float = attrs.field(default=1e-5, converter=float)  # C_v
+    max_speed_ratio: float | None = 0.1  # beta; None: constant C_v
+    grid: int = attrs.field(default=100, validator=_pos_int)
+    reached: list = attrs.field(factory=list)
+    start_step: int = 0
+
+    @targets.validator
+    def _t(self, attribute, value):
+        if not value or not all(0 < x < 0.74 for x in value):
+            raise ValueError(f"targets (filling factors) must lie in (0, 0.74), got {value!r}")
+
+    @rate.validator
+    def _r(self, attribute, value):
+        if not (value > 0 and math.isfinite(value)):
+            raise ValueError(f"compression rate C_v must be > 0, got {value!r}")
+
+    def _strain_rate(self, sim):
+        tc = sim.model.constants.collision_time
+        rate = self.rate / tc
+        if self.max_speed_ratio is not None:
+            cs = float(sound_speed_eq10(sim.model.material, sim.filling_factor()))
+            rate = min(rate, 2.0 * self.max_speed_ratio * cs / sim.box[0])
+        return rate
+
+    def start(self, sim, context):
+        if not all(sim.periodic):
+            raise ValueError("Compress needs a fully periodic box (boundary='compressing_periodic' or 'periodic')")
+        self.start_step = sim.step
+        if sim.filling_factor() >= self.targets[-1]:
+            raise ValueError(f"the box is already at phi = {sim.filling_factor():.4g} >= target {self.targets[-1]}")
+        self.update(sim, context)
+
+    def update(self, sim, context):
+        r = -self._strain_rate(sim)
+        _set_rates(sim, strain=(r, r, r))
+        cs = float(sound_speed_eq10(sim.model.material, sim.filling_factor()))
+        face = 0.5 * abs(r) * sim.box[0]
+        if face > 0.3 * cs and not context.get("_warned_compress"):
+            context["_warned_compress"] = True
+            warnings.warn(
+                f"compression face speed {face:.3g} m/s exceeds 0.3 c_s,eff = {0.3 * cs:.3g} m/s at phi = "
+                f"{sim.filling_factor():.3g}: the compression is not static (lower the rate C_v)",
+                PhysicsWarning, stacklevel=2)
+
+    def done(self, sim, context):
+        phi = sim.filling_factor()
+        for t in self.targets:
+            if phi >= t and t not in self.reached:
+                self.reached.append(t)
+                snap = context.get("snapshot")
+                if snap is not None:
+                    snap(sim, t)
+        return phi >= self.targets[-1]
+
+    def finish(self, sim, context):
+        _set_rates(sim)
+        sim.box[6:9] = 0.0
+
+    def state_dict(self):
+        return {"reached": list(self.reached), "start_step": self.start_step}
+
+    def load_state_dict(self, state):
+        self.reached = list(state.get("reached", []))
+        self.start_step = int(state.get("start_step", 0))
+
+
+@attrs.define
+class Relax(Protocol):
+    """Hold the box fixed for ``steps`` steps (damping removes excess kinetic energy)."""
+
+    name: ClassVar[str] = "relax"
+    steps: int = attrs.field(default=10_000, validator=_pos_int)
+    grid: int = attrs.field(default=100, validator=_pos_int)
+    start_step: int = 0
+
+    def start(self, sim, context):
+        self.start_step = sim.step
+        _set_rates(sim)
+        sim.box[6:9] = 0.0
+
+    def done(self, sim, context):
+        return sim.step - self.start_step >= self.steps
+
+    def state_dict(self):
+        return {"start_step": self.start_step}
+
+    def load_state_dict(self, state):
+        self.start_step = int(state.get("start_step", 0))
+
+
+@attrs.define
+class Stretch(Protocol):
+    """One-direction stretching by moving periodic boundaries (T19 section 2.4): the x faces move out at
+    ``boundary_speed`` v_b, L_x = L0 + 2 v_b t (Eq. 11), y and z fixed. Decisions every ``grid`` steps,
+    which should equal the stress window. Stops at phi <= ``stop_phi_ratio`` phi_init, or once the
+    window-averaged P_x has fallen below ``stop_stress_ratio`` of its maximum (after the peak)."""
+
+    name: ClassVar[str] = "stretch"
+    boundary_speed: float = attrs.field(default=0.1, converter=float)
+    grid: int = attrs.field(default=10_000, validator=_pos_int)
+    stop_phi_ratio: float = 0.35
+    stop_stress_ratio: float = 0.2
+    check_percolation: bool = True
+    phi_init: float = math.nan
+    start_step: int = 0
+    peak: float = -math.inf
+    peak_phi: float = math.nan
+
+    @boundary_speed.validator
+    def _v(self, attribute, value):
+        if not (value > 0 and math.isfinite(value)):
+            raise ValueError(f"boundary_speed v_b must be > 0 [m/s], got {value!r}")
+
+    def start(self, sim, context):
+        from ..aggregates import percolates
+
+        if not all(sim.periodic):
+            raise ValueError("Stretch needs a fully periodic box")
+        if self.check_percolation and not percolates(sim.x, sim.contacts(), sim.box[0:3].copy(), axes=(0,)):
+            raise PercolationError(
+                "the contact network does not span the periodic box along x: stretching would only pull "
+                "a free cluster apart and measure no tensile strength. Compress to a higher phi_init or use "
+                "more monomers so the aggregate touches its periodic images.")
+        self.phi_init = sim.filling_factor()
+        self.start_step = sim.step
+        cs = float(sound_speed_eq10(sim.model.material, self.phi_init))
+        if self.boundary_speed > 0.3 * cs:
+            warnings.warn(
+                f"v_b = {self.boundary_speed:.3g} m/s exceeds 0.3 c_s,eff = {0.3 * cs:.3g} m/s at phi = "
+                f"{self.phi_init:.3g} (T19 Eq. 10): stretching is not quasi-static", PhysicsWarning, stacklevel=2)
+        _set_rates(sim, speed=(2.0 * self.boundary_speed, 0.0, 0.0))
+
+    def done(self, sim, context):
+        vs = context.get("virial")
+        phi = sim.filling_factor()
+        if vs is not None and vs.records.get("step") and vs.records["step"][-1] == sim.step and sim.step > self.start_step:
+            px = vs.records["tensile_stress"][-1]
+            if px > self.peak:
+                self.peak = float(px)
+                self.peak_phi = float(vs.records["filling_factor"][-1])
+            elif self.peak > 0 and px < self.stop_stress_ratio * self.peak:
+                return True
+        return phi <= self.stop_phi_ratio * self.phi_init
+
+    def finish(self, sim, context):
+        _set_rates(sim)
+        sim.box[6:9] = 0.0
+
+    def state_dict(self):
+        return {"phi_init": self.phi_init, "start_step": self.start_step, "peak": self.peak, "peak_phi": self.peak_phi}
+
+    def load_state_dict(self, state):
+        for k in ("phi_init", "peak", "peak_phi"):
+            setattr(self, k, float(state[k]))
+        self.start_step = int(state["start_step"])
+
+
+def run_stages(sim, stages, context=None, checkpoint=None, checkpoint_every=None, first_stage=0, resumed=False,
+               on_chunk=None):
+    """Run ``stages`` in order on ``sim``. Decisions at each stage's grid; optional checkpoints every
+    ``checkpoint_every`` steps via ``checkpoint(sim, stage_index)``."""
+    context = {} if context is None else context
+    sim.prime()
+    for idx in range(first_stage, len(stages)):
+        st = stages[idx]
+        context["stage_index"] = idx
+        if not (resumed and idx == first_stage):
+            st.start(sim, context)
+            if "on_stage_start" in context:
+                context["on_stage_start"](sim, idx)
+        while True:
+            if sim.step % st.grid == 0:  # decisions only on the grid: identical after a resume
+                st.update(sim, context)
+                if st.done(sim, context):
+                    break
+            k = st.grid - sim.step % st.grid
+            if checkpoint_every:
+                k = min(k, checkpoint_every - sim.step % checkpoint_every)
+            sim.run(k)
+            if on_chunk is not None:
+                on_chunk(sim, idx)
+            if checkpoint_every and sim.step % checkpoint_every == 0 and checkpoint is not None:
+                checkpoint(sim, idx)
+        st.finish(sim, context)
+    return context

@@ -1,0 +1,325 @@
+"""The tensile-strength pipeline of T19: BCCA -> static compression -> stretching -> virial stress.
+
+``run_tensile(TensileConfig(...))`` is what ``granular-fw tensile`` runs. Killed at any moment, it
+resumes from its last checkpoint (``<out>.ckpt``) to the bitwise-same result at the same thread count.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import time
+import tomllib
+import warnings
+
+import attrs
+import numpy as np
+
+from .. import JKRDominikTielens, Simulation
+from ..boundary.periodic import CompressingPeriodic
+from ..materials import material as _material
+from ..observe.h5md import H5MDWriter
+from ..observe.ledger import EnergyLedger
+from ..observe.log import ThermoLog
+from ..observe.virial import VirialStress
+from ..physics import compressive_strength_eq9, tensile_strength_eq33
+from .stages import Compress, Relax, Stretch, run_stages
+
+
+def _in(lo, hi, what, unit="", open_lo=True):
+    def check(instance, attribute, value):
+        ok = (value > lo if open_lo else value >= lo) and value < hi and math.isfinite(value)
+        if not ok:
+            raise ValueError(f"{attribute.name} ({what}) must lie in {'(' if open_lo else '['}{lo}, {hi}) {unit}, got {value!r}")
+    return check
+
+
+def _pow2(instance, attribute, value):
+    if not (isinstance(value, int) and value >= 16 and value & (value - 1) == 0):
+        raise ValueError(f"n must be a power of two >= 16 (hierarchical BCCA), got {value!r}")
+
+
+@attrs.frozen(kw_only=True)
+class TensileConfig:
+    """One tensile-strength run. SI units; defaults give the main job (~5-10 min on 2 cores)."""
+
+    material: str = attrs.field(default="ice")
+    radius: float = attrs.field(default=0.1e-6, converter=float, validator=_in(0, 1e-3, "monomer radius r0", "m"))
+    surface_energy: float | None = None
+    critical_rolling_displacement: float | None = None
+    damping_coefficient: float = attrs.field(default=0.01, converter=float, validator=_in(0, 10, "k_n", "", open_lo=False))
+    n: int = attrs.field(default=1024, validator=_pow2)
+    phi_init: float = attrs.field(default=0.2, converter=float, validator=_in(0, 0.6, "phi_init"))
+    boundary_speed: float = attrs.field(default=1.0, converter=float, validator=_in(0, 100, "v_b", "m/s"))
+    compression_rate: float = attrs.field(default=1e-5, converter=float, validator=_in(0, 1e-2, "C_v"))
+    max_speed_ratio: float = attrs.field(default=0.1, converter=float, validator=_in(0, 1, "beta"))
+    relax_steps: int = 0
+    window: int | None = None
+    seed: int = 1
+    threads: int | None = None
+    frames: int = 20
+
+    @material.validator
+    def _m(self, attribute, value):
+        _material(value)
+
+    def model(self) -> JKRDominikTielens:
+        over = {"radius": self.radius}
+        if self.surface_energy is not None:
+            over["surface_energy"] = self.surface_energy
+        if self.critical_rolling_displacement is not None:
+            over["critical_rolling_displacement"] = self.critical_rolling_displacement
+        return JKRDominikTielens(material=_material(self.material, **over), damping_coefficient=self.damping_coefficient)
+
+    def stress_window(self, dt: float) -> int:
+        """Steps per averaging window: 10^4 (T19 Fig. 3 left) or fewer, so that phi changes by at most
+        10 % within a window while stretching (T19 section 2.5)."""
+        if self.window is not None:
+            return int(self.window)
+        n_phi = 0.1 * self.box_edge() / (2.0 * self.boundary_speed * dt)
+        return int(max(100, min(10_000, 100 * math.floor(n_phi / 100))))
+
+    def box_edge(self) -> float:
+        return (self.n * 4.0 / 3.0 * math.pi * self.radius**3 / self.phi_init) ** (1.0 / 3.0)
+
+    def digest(self) -> str:
+        d = attrs.asdict(self)
+        d.pop("threads")
+        return hashlib.sha1(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+    @classmethod
+    def from_toml(cls, path, **overrides):
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+        return cls.from_mapping({**data, **{k: v for k, v in overrides.items() if v is not None}})
+
+    @classmethod
+    def from_mapping(cls, data):
+        names = {a.name for a in attrs.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"unknown configuration key(s) {unknown}; allowed: {sorted(names)}")
+        return cls(**data)
+
+
+def build_simulation(cfg: TensileConfig, observers):
+    from ..aggregates import generate_bcca
+
+    model = cfg.model()
+    agg = generate_bcca(cfg.n, cfg.radius, seed=cfg.seed, material=cfg.material)
+    x = np.array(agg.positions)
+    # the isolated aggregate, centred, in a cube that no monomer's image overlaps (model_spec F.3)
+    edge = float(np.ptp(x, axis=0).max()) + 2.0 * cfg.radius + 2.0 * model.interaction_range()
+    boundary = CompressingPeriodic((edge, edge, edge))
+    return Simulation(x, model=model, boundary=boundary, contacts=agg.contacts, observers=observers,
+                      threads=cfg.threads)
+
+
+def run_tensile(cfg: TensileConfig, out: str = "tensile.h5", checkpoint_every: int | None = None,
+                resume: bool = True, log_stream=None, plots: bool = True, max_steps: int | None = None) -> dict:
+    """Run (or resume) the pipeline; returns the results dictionary (also written to ``out``)."""
+    out = os.fspath(out)
+    ckpt = out + ".ckpt"
+    model = cfg.model()
+    dt = model.default_dt()
+    window = cfg.stress_window(dt)
+    vs = VirialStress(every=window)
+    led = EnergyLedger(every=window)
+    frame_every = max(window, 100_000)
+    writer = H5MDWriter(out, every=frame_every, energies=False, stress=False, flush_every=10**9,
+                        parameters={"config." + k: ("" if v is None else v) for k, v in attrs.asdict(cfg).items()})
+    log = ThermoLog(every=window, stream=log_stream, label="tensile")
+    sim = build_simulation(cfg, [vs, led, writer, log])
+    stages = [Compress(targets=(cfg.phi_init,), rate=cfg.compression_rate, max_speed_ratio=cfg.max_speed_ratio)]
+    if cfg.relax_steps:
+        stages.append(Relax(steps=cfg.relax_steps))
+    stretch = Stretch(boundary_speed=cfg.boundary_speed, grid=window)
+    stages.append(stretch)
+    context = {"virial": vs, "stage_steps": {}}
+    first, resumed = 0, False
+    if resume and os.path.exists(ckpt):
+        extra = sim.restore(ckpt)
+        if extra.get("digest") != cfg.digest():
+            raise ValueError(f"checkpoint {ckpt} belongs to a different configuration; remove it or change --out")
+        first, resumed = int(extra["stage"]), True
+        for st, state in zip(stages, json.loads(extra["stages"])):
+            st.load_state_dict(state)
+        context["stage_steps"] = {int(k): v for k, v in json.loads(extra["stage_steps"]).items()}
+    wall0 = time.perf_counter()
+
+    def on_stage_start(sim, idx):
+        context["stage_steps"][idx] = sim.step
+        if idx > 0:
+            vs.observe(sim)  # close the partial window at the stage boundary
+            led.observe(sim)
+
+    context["on_stage_start"] = on_stage_start
+
+    def checkpoint(sim, idx):
+        _write_observables(writer, vs, led)
+        writer.flush()
+        sim.checkpoint(ckpt, extra={"stage": idx, "digest": cfg.digest(),
+                                    "stages": json.dumps([s.state_dict() for s in stages]),
+                                    "stage_steps": json.dumps(context["stage_steps"])})
+        if max_steps is not None and sim.step >= max_steps:
+            raise _Interrupted()
+
+    log.total = None
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        try:
+            run_stages(sim, stages, context, checkpoint=checkpoint, checkpoint_every=checkpoint_every,
+                       first_stage=first, resumed=resumed)
+        except _Interrupted:
+            return {"interrupted_at_step": sim.step}
+    wall = time.perf_counter() - wall0
+    results = _results(cfg, sim, vs, led, stretch, context, wall)
+    writer.observe(sim)
+    _write_observables(writer, vs, led)
+    writer.parameters.update({"result." + k: v for k, v in results.items() if isinstance(v, (int, float, str))})
+    writer.flush()
+    sim.close()
+    if plots:
+        base = os.path.splitext(out)[0]
+        results["plots"] = plot_results(cfg, vs, led, context, results, base)
+    if os.path.exists(ckpt):
+        os.remove(ckpt)
+    return results
+
+
+class _Interrupted(Exception):
+    pass
+
+
+def _write_observables(writer, vs, led):
+    r = vs.as_arrays()
+    if len(r.get("step", [])):
+        obs = writer.extra_observables
+        obs.clear()
+        for key, unit in (("tensile_stress", "Pa"), ("pressure", "Pa"), ("filling_factor", ""),
+                          ("pressure_tensor", "Pa"), ("window_steps", "")):
+            obs[key] = {"step": list(r["step"]), "time": list(r["time"]), "value": list(r[key]), "unit": unit}
+    a = led.as_arrays()
+    if len(a.get("step", [])):
+        for key, vals in a.items():
+            if key in ("step", "time", "filling_factor"):
+                continue
+            writer.extra_observables["energy/" + key] = {"step": list(a["step"]), "time": list(a["time"]),
+                                                         "value": list(vals), "unit": "J"}
+
+
+def _stretch_slice(vs, context, idx_stretch):
+    r = vs.as_arrays()
+    s0 = context["stage_steps"].get(idx_stretch)
+    sel = r["step"] > s0 if s0 is not None else np.zeros(len(r["step"]), bool)
+    return r, sel
+
+
+def _results(cfg, sim, vs, led, stretch, context, wall):
+    idx = max(context["stage_steps"])
+    r, sel = _stretch_slice(vs, context, idx)
+    px = r["tensile_stress"][sel]
+    phi = r["filling_factor"][sel]
+    k = int(np.argmax(px))
+    pmax = float(px[k])
+    mat = cfg.model().material
+    pred = float(tensile_strength_eq33(mat, stretch.phi_init))
+    return {
+        "phi_init": float(stretch.phi_init),
+        "tensile_strength_Pa": pmax,
+        "phi_at_peak": float(phi[k]),
+        "phi_at_peak_over_phi_init": float(phi[k] / stretch.phi_init),
+        "eq33_prediction_Pa": pred,
+        "ratio_to_eq33": pmax / pred,
+        "compressive_strength_eq9_Pa": float(compressive_strength_eq9(mat, stretch.phi_init)),
+        "steps": int(sim.step),
+        "particle_steps": int(sim.step) * sim.n,
+        "wall_time_s": wall,
+        "contacts_end": int(len(sim.contacts())),
+    }
+
+
+def plot_results(cfg, vs, led, context, results, base):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    mat = cfg.model().material
+    idx = max(context["stage_steps"])
+    r, sel = _stretch_slice(vs, context, idx)
+    phi, px = r["filling_factor"][sel], r["tensile_stress"][sel]
+    files = []
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    ax.plot(phi, px, "o-", ms=3, label=f"simulation (N={cfg.n}, seed {cfg.seed})")
+    grid = np.linspace(max(phi.min(), 1e-3), results["phi_init"], 50)
+    ax.plot(grid, compressive_strength_eq9(mat, grid), "y-", label=r"compressive $E_{roll}\phi^3/r_0^3$ (Eq. 9)")
+    ax.axhline(results["eq33_prediction_Pa"], color="k", ls="--", lw=0.8, label=r"Eq. 33 at $\phi_{init}$")
+    ax.set_xlabel(r"filling factor $\phi$")
+    ax.set_ylabel(r"tensile stress $P_x$ [Pa]")
+    ax.invert_xaxis()
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    files.append(base + "_stress.png")
+    fig.savefig(files[-1], dpi=120)
+    plt.close(fig)
+    a = led.as_arrays()
+    s0 = context["stage_steps"][idx]
+    m = a["step"] >= s0
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    total = np.zeros(int(m.sum()))
+    for ch in ("normal", "sliding", "rolling", "twisting", "damping"):
+        y = a["dissipated_" + ch][m] - a["dissipated_" + ch][m][0]
+        total += y
+        ax.plot(a["filling_factor"][m], y, label=ch)
+    ax.plot(a["filling_factor"][m], total, "k", label="total")
+    ax.axvline(results["phi_at_peak"], color="gray", lw=0.8)
+    ax.set_xlabel(r"filling factor $\phi$")
+    ax.set_ylabel("cumulative dissipation since stretch start [J]")
+    ax.set_yscale("log")
+    ax.invert_xaxis()
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    files.append(base + "_dissipation.png")
+    fig.savefig(files[-1], dpi=120)
+    plt.close(fig)
+    return files
+
+
+def run_compress(cfg: TensileConfig, targets, out="compress.h5", log_stream=None) -> dict:
+    """Compression only: P(phi) with Eq. 9 overlaid (``granular-fw compress``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    window = cfg.window or 5000
+    vs = VirialStress(every=window)
+    led = EnergyLedger(every=window)
+    log = ThermoLog(every=window, stream=log_stream, label="compress")
+    writer = H5MDWriter(out, every=10**9, energies=False, flush_every=10**9)
+    sim = build_simulation(cfg, [vs, led, writer, log])
+    stage = Compress(targets=tuple(targets), rate=cfg.compression_rate, max_speed_ratio=cfg.max_speed_ratio)
+    t0 = time.perf_counter()
+    run_stages(sim, [stage], {"virial": vs})
+    wall = time.perf_counter() - t0
+    _write_observables(writer, vs, led)
+    writer.flush()
+    r = vs.as_arrays()
+    mat = cfg.model().material
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    ok = r["pressure"] > 0
+    ax.loglog(r["filling_factor"][ok], r["pressure"][ok], ".", label=f"simulation N={cfg.n}")
+    g = np.logspace(np.log10(r["filling_factor"].min()), np.log10(r["filling_factor"].max()), 50)
+    ax.loglog(g, compressive_strength_eq9(mat, g), "y-", label=r"Eq. 9, $E_{roll}$ of T19 Eq. 1")
+    ax.loglog(g, compressive_strength_eq9(mat, g, "w07"), "y:", label=r"Eq. 9, $E_{roll}$ of W07 (half)")
+    ax.set_xlabel(r"$\phi$")
+    ax.set_ylabel("compressive pressure [Pa]")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    png = os.path.splitext(out)[0] + "_pressure.png"
+    fig.savefig(png, dpi=120)
+    plt.close(fig)
+    return {"records": r, "plot": png, "wall_time_s": wall, "steps": sim.step}
