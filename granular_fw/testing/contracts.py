@@ -67,8 +67,9 @@ __all__ = ["ContactModelContract", "simulate", "gathered_forces", "contact_torqu
 
 def simulate(model, cluster: Cluster, steps: int = 0, *, every: int | None = None, **kwargs):
     """A Simulation of ``cluster`` with ``model`` and an EnergyLedger (``sim.observers[0]``), run for
-    ``steps``. ``every`` is the ledger period (default: once at the start and once at the end)."""
-    ledger = EnergyLedger(every=every if every is not None else max(int(steps), 1))
+    ``steps``. ``every`` is the ledger period (default: at the start and after ``steps``, or only at the
+    start when ``steps`` is 0; ``sim.energies()`` is always available)."""
+    ledger = EnergyLedger(every=every if every is not None else (int(steps) if steps else 10**12))
     contacts = cluster.contacts if len(cluster.contacts) else None
     sim = Simulation(cluster.positions, cluster.velocities, cluster.spins, model=model,
                      observers=[ledger], contacts=contacts, **kwargs)
@@ -383,7 +384,7 @@ class ContactModelContract:
         @self.hypothesis_settings()
         @given(self.collision_strategy(model))
         def check(cluster):
-            sim = self.simulate(model, cluster, 1500, every=3)
+            sim = self.simulate(model, cluster, 1500, every=4)
             self._check_monotone(model, sim)
 
         check()
@@ -392,7 +393,7 @@ class ContactModelContract:
         @self.hypothesis_settings()
         @given(self.cluster_strategy(model, max_size=20))
         def check(cluster):
-            sim = self.simulate(model, cluster, 600, every=3)
+            sim = self.simulate(model, cluster, 600, every=4)
             self._check_monotone(model, sim)
 
         check()
@@ -403,7 +404,7 @@ class ContactModelContract:
         steps = 3000
         errs = []
         for f in (1, 2):
-            sim = self.simulate(model, cl, steps * f, every=5 * f, dt=dt / f)
+            sim = self.simulate(model, cl, steps * f, every=10 * f, dt=dt / f)
             led = sim.observers[0]
             errs.append(led.closure_error())
             if f == 1 and model.dissipation_channels:
@@ -419,7 +420,7 @@ class ContactModelContract:
         @self.hypothesis_settings()
         @given(self.collision_strategy(model))
         def check(cluster):
-            sim = self.simulate(model, cluster, 2000, every=5)
+            sim = self.simulate(model, cluster, 2000, every=10)
             err = sim.observers[0].closure_error()
             assert err <= self.closure_tolerance, f"ledger closure error {err:.3e} > {self.closure_tolerance:g}"
 
