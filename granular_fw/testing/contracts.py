@@ -48,6 +48,7 @@ Checks (each can fail; the assertion message says what broke):
 from __future__ import annotations
 
 import math
+import os
 from typing import ClassVar
 
 import attrs
@@ -58,21 +59,42 @@ from hypothesis import HealthCheck, given, settings
 from .. import registry
 from ..contact.base import ContactModel
 from ..engine import builder
+from ..observe.base import Observer
 from ..observe.ledger import EnergyLedger
 from ..simulation import Simulation, _energy_pass, _pair_kernel
 from .strategies import Cluster, clusters, random_rotation, separated_pairs, two_body_collisions
 
-__all__ = ["ContactModelContract", "simulate", "gathered_forces", "contact_torque_imbalance"]
+__all__ = ["ContactModelContract", "DissipationProbe", "simulate", "gathered_forces", "contact_torque_imbalance"]
 
 
-def simulate(model, cluster: Cluster, steps: int = 0, *, every: int | None = None, **kwargs):
+class DissipationProbe(Observer):
+    """Records the cumulative dissipation per channel (``sim.diss_total``) every ``every`` steps,
+    without the stored-energy pass an EnergyLedger observation costs."""
+
+    name: ClassVar[str] = "dissipation_probe"
+    channels: ClassVar[frozenset] = frozenset({"ledger"})
+
+    def __init__(self, every=1):
+        self.every = int(every)
+        self.steps = []
+        self.values = []
+
+    def observe(self, sim):
+        self.steps.append(sim.step)
+        self.values.append(sim.diss_total.copy())
+
+
+def simulate(model, cluster: Cluster, steps: int = 0, *, every: int | None = None, probe_every=None, **kwargs):
     """A Simulation of ``cluster`` with ``model`` and an EnergyLedger (``sim.observers[0]``), run for
     ``steps``. ``every`` is the ledger period (default: at the start and after ``steps``, or only at the
-    start when ``steps`` is 0; ``sim.energies()`` is always available)."""
-    ledger = EnergyLedger(every=every if every is not None else (int(steps) if steps else 10**12))
+    start when ``steps`` is 0; ``sim.energies()`` is always available). ``probe_every`` adds a
+    :class:`DissipationProbe` as ``sim.observers[1]``."""
+    observers = [EnergyLedger(every=every if every is not None else (int(steps) if steps else 10**12))]
+    if probe_every is not None:
+        observers.append(DissipationProbe(probe_every))
     contacts = cluster.contacts if len(cluster.contacts) else None
     sim = Simulation(cluster.positions, cluster.velocities, cluster.spins, model=model,
-                     observers=[ledger], contacts=contacts, **kwargs)
+                     observers=observers, contacts=contacts, **kwargs)
     sim.prime()
     if steps:
         sim.run(steps)
@@ -123,7 +145,7 @@ class ContactModelContract:
 
     ``velocity_scale``               typical relative impact speed [m/s] for the scenes (default 1)
     ``pull_speed``                   separation speed [m/s] that surely breaks a fresh contact
-    ``max_examples``                 hypothesis examples per property (default 10)
+    ``max_examples``                 hypothesis examples per property (default 10, or $GF_CONTRACT_EXAMPLES)
     ``max_cluster_size``             largest random cluster (default 50)
     ``closure_tolerance``            relative ledger closure at the default dt (default 5e-3)
     ``closure_order_ratio``          least closure(dt) / closure(dt/2) (default 2.5: ~O(dt^2))
@@ -133,7 +155,7 @@ class ContactModelContract:
 
     velocity_scale: ClassVar[float] = 1.0
     pull_speed: ClassVar[float | None] = None
-    max_examples: ClassVar[int] = 10
+    max_examples: ClassVar[int] = int(os.environ.get("GF_CONTRACT_EXAMPLES", "10"))
     max_cluster_size: ClassVar[int] = 50
     closure_tolerance: ClassVar[float] = 5e-3
     closure_order_ratio: ClassVar[float] = 2.5
@@ -323,10 +345,8 @@ class ContactModelContract:
         check()
 
     def test_frame_invariance(self, model):
-        # bonds 1e-6 beyond 2 r0: rounding must not decide whether a seeded pair is d <= 2 r0 (see
-        # test_seeded_contact_rounding for why that matters at present)
         @self.hypothesis_settings()
-        @given(self.cluster_strategy(model, max_size=30, bond_distance=2.0 * (1 + 1e-6) * model.radius))
+        @given(self.cluster_strategy(model, max_size=30))
         def check(cluster):
             rng = np.random.default_rng(cluster.seed + 1)
             q = random_rotation(rng)
@@ -368,23 +388,24 @@ class ContactModelContract:
 
     # ------------------------------------------------------------------ energy
     def _check_monotone(self, model, sim):
-        rec = sim.observers[0].records
-        chans = _dissipation(rec, model)
-        scale = max(max(abs(v) for v in rec[k]) for k in rec if k not in ("step", "time")) + 1e-300
-        for c, d in chans.items():
-            assert np.min(d) >= -1e-10 * scale, f"dissipated_{c} went negative: {np.min(d):.3e} J"
+        probe = sim.observers[1]
+        d = np.array(probe.values)[:, : len(model.dissipation_channels)]
+        e = sim.energies()
+        scale = max(abs(v) for v in e.values()) + 1e-300
+        for q, c in enumerate(model.dissipation_channels):
+            assert np.min(d[:, q]) >= -1e-10 * scale, f"dissipated_{c} went negative: {np.min(d[:, q]):.3e} J"
             if len(d) > 1:
-                worst = float(np.min(np.diff(d)))
-                k = int(np.argmin(np.diff(d)))
-                assert worst >= -1e-10 * scale, (
-                    f"dissipated_{c} decreased by {-worst:.3e} J (scale {scale:.3e} J) between steps "
-                    f"{rec['step'][k]} and {rec['step'][k + 1]}")
+                steps = np.diff(d[:, q])
+                k = int(np.argmin(steps))
+                assert steps[k] >= -1e-10 * scale, (
+                    f"dissipated_{c} decreased by {-steps[k]:.3e} J (energy scale {scale:.3e} J) between "
+                    f"steps {probe.steps[k]} and {probe.steps[k + 1]}")
 
     def test_dissipation_monotone_collisions(self, model):
         @self.hypothesis_settings()
         @given(self.collision_strategy(model))
         def check(cluster):
-            sim = self.simulate(model, cluster, 1500, every=4)
+            sim = self.simulate(model, cluster, 1500, probe_every=1)
             self._check_monotone(model, sim)
 
         check()
@@ -393,7 +414,7 @@ class ContactModelContract:
         @self.hypothesis_settings()
         @given(self.cluster_strategy(model, max_size=20))
         def check(cluster):
-            sim = self.simulate(model, cluster, 600, every=4)
+            sim = self.simulate(model, cluster, 600, probe_every=1)
             self._check_monotone(model, sim)
 
         check()
