@@ -29,8 +29,11 @@ Checks (each can fail; the assertion message says what broke):
   pairs farther apart than ``interaction_range()``, whether they never touched or were pulled apart.
 * ``test_swap_symmetry`` and ``test_frame_invariance``: renumbering the particles permutes the
   forces; a rigid rotation plus translation of the scene rotates them.
+* ``test_seeded_contact_rounding``: a contact seeded at d = 2 r0 behaves the same whether d rounds to
+  just below or just above 2 r0.
 * ``test_dissipation_monotone_collisions`` / ``_clusters``: every dissipation channel is >= 0 and
-  never decreases (random approach velocities, impact parameters, spins; random clusters).
+  never decreases, checked every step (random approach velocities, impact parameters, spins; random
+  clusters).
 * ``test_ledger_closure``: on an oblique, spinning two-body collision with every effect on, the
   ledger closes to ``closure_tolerance`` and the error falls at least ``closure_order_ratio`` times
   when dt halves (it is Verlet's O(dt^2) shadow error, not a bookkeeping leak); random collisions
