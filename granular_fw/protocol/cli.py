@@ -16,6 +16,7 @@ OPTIONS = [
     ("--k-n", "damping_coefficient", float, "normal damping coefficient k_n (T19 Eq. 5)"),
     ("--v-b", "boundary_speed", float, "stretching boundary speed [m/s]"),
     ("--compression-rate", "compression_rate", float, "compression rate C_v (dL/dt = -C_v L / t_c)"),
+    ("--max-speed-ratio", "max_speed_ratio", float, "cap on the compression face speed in units of c_s,eff"),
     ("--seed", "seed", int, "BCCA seed"),
     ("--threads", "threads", int, "numba threads"),
     ("--window", "window", int, "stress averaging window [steps]"),

@@ -43,7 +43,7 @@ class Compress(Protocol):
     name: ClassVar[str] = "compress"
     targets: tuple = attrs.field(converter=lambda t: tuple(sorted(float(x) for x in np.atleast_1d(t))))
     rate: float = attrs.field(default=1e-5, converter=float)  # C_v
-    max_speed_ratio: float | None = 0.1  # beta; None: constant C_v
+    max_speed_ratio: float | None = 0.25  # beta; None: constant C_v
     grid: int = attrs.field(default=100, validator=_pos_int)
     reached: list = attrs.field(factory=list)
     start_step: int = 0

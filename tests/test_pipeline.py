@@ -1,0 +1,227 @@
+"""Issue 4: boundaries, remap rules (H21), virial normalisation (H22), stretching work (H23),
+percolation refusal, checkpoint/restart, configuration errors."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import granular_fw as gf
+from granular_fw.observe.ledger import EnergyLedger
+from granular_fw.observe.virial import VirialStress
+from granular_fw.physics import compressive_strength_eq9, sound_speed_eq10, tensile_strength_eq33
+from granular_fw.protocol.stages import PercolationError, PhysicsWarning, Stretch, run_stages
+from granular_fw.protocol.tensile import TensileConfig, run_tensile
+
+MODEL = gf.JKRDominikTielens(material="ice")
+C = MODEL.constants
+R0 = C.r0
+
+
+def test_closed_form_laws():
+    ice = gf.material("ice")
+    # model_spec G.6 table (C = 0.12, fiducial ice)
+    for phi, p in [(0.01, 142), (0.1, 8.96e3), (0.2, 3.12e4), (0.5, 1.62e5)]:
+        assert tensile_strength_eq33(ice, phi) == pytest.approx(p, rel=3e-3)
+    assert compressive_strength_eq9(ice, 0.1) == pytest.approx(474, rel=2e-3)
+    assert compressive_strength_eq9(ice, 0.1, "w07") == pytest.approx(237, rel=2e-3)
+    assert sound_speed_eq10(ice, 1.0) * 100 == pytest.approx(2.2e3, rel=0.02)
+    assert 0.12 * C.critical_force / R0**2 == pytest.approx(5.65e5, rel=2e-3)
+
+
+def test_h21_remap_rules():
+    L = 30 * R0
+    vb = 2.0
+    box = gf.MovingPeriodic((L, L, L), boundary_speed=vb)
+    sim = gf.Simulation([[0.5 * L - 1e-11, 0, 0], [0, 0.2 * L, 0]], [[50.0, 0, 0], [-50.0, 0, 0]], model=MODEL,
+                        boundary=box)
+    sim.run(1)
+    # particle 0 crossed +L_x/2: x -> x - L_x, v_x -> v_x - 2 v_b (T19 Eqs. 12-15)
+    Lx = sim.box[0]
+    assert Lx == pytest.approx(L + 2 * vb * sim.dt, rel=1e-14)
+    assert sim.x[0, 0] == pytest.approx(0.5 * L - 1e-11 + 50.0 * sim.dt - Lx, rel=1e-12)
+    assert sim.v[0, 0] == pytest.approx(50.0 - 2 * vb, rel=1e-14)
+    assert sim.v[1, 0] == -50.0  # not wrapped: unchanged
+    # crossing -L_x/2 the other way: v_x + 2 v_b; y, z wrap without velocity change
+    sim2 = gf.Simulation([[-0.5 * L + 1e-11, 0.5 * L - 1e-11, 0]], [[-50.0, 50.0, 0]], model=MODEL, boundary=box)
+    sim2.run(1)
+    assert sim2.v[0, 0] == pytest.approx(-50.0 + 2 * vb, rel=1e-14)
+    assert sim2.v[0, 1] == 50.0
+    assert sim2.x[0, 1] < 0
+
+
+def test_h21_straddling_pair_same_forces_and_virial():
+    L = 20 * R0
+    d = 2 * R0 - 0.5 * C.delta0
+    out = []
+    for x0 in (0.0, 0.5 * L - 0.5 * d):  # interior, then across the moving x face
+        box = gf.MovingPeriodic((L, L, L), boundary_speed=0.5)
+        sim = gf.Simulation([[x0, 0, 0], [x0 + d, 0, 0]], [[0.1, 0, 0], [-0.1, 0, 0]], model=MODEL, boundary=box,
+                            contacts=[(0, 1)], observers=[VirialStress(every=1)])
+        sim.prime()
+        out.append((sim.f.copy(), sim.pressure_tensor()))
+    assert np.allclose(out[0][0], out[1][0], rtol=1e-10, atol=1e-12 * C.critical_force)
+    assert np.allclose(out[0][1], out[1][1], rtol=1e-10, atol=1e-10 * abs(out[0][1]).max())
+
+
+@pytest.mark.parametrize("m", [3, 5, 8])  # M = 2 needs L_x > 2 x cutoff: refused with a message
+def test_h22_virial_of_periodic_chain(m):
+    """M monomers per period along x, every bond at tension F, at rest: P_x = F / L0^2."""
+    from granular_fw.contact.jkr_dt import jkr_root, normal_force
+
+    p = MODEL.params()
+    delta = -0.3 * C.delta_c  # stretched bond
+    force = -normal_force(p, jkr_root(p, delta, 1.0))  # tension (> 0)
+    d = 2 * R0 - delta
+    L0 = 15 * R0
+    box = gf.Periodic((m * d, L0, L0))
+    x = np.array([[-0.5 * m * d + (k + 0.5) * d, 0, 0] for k in range(m)])
+    bonds = [(k, (k + 1) % m) for k in range(m)]
+    sim = gf.Simulation(x, model=MODEL, boundary=box, contacts=bonds, observers=[VirialStress(every=1)])
+    sim.prime()
+    px = -sim.pressure_tensor()[0, 0]
+    assert px == pytest.approx(force / L0**2, rel=1e-10)
+    # at the equilibrium spacing P_x = 0
+    d = 2 * R0 - C.delta0
+    x = np.array([[-0.5 * m * d + (k + 0.5) * d, 0, 0] for k in range(m)])
+    sim = gf.Simulation(x, model=MODEL, boundary=gf.Periodic((m * d, L0, L0)), contacts=bonds,
+                        observers=[VirialStress(every=1)])
+    sim.prime()
+    assert abs(sim.pressure_tensor()[0, 0]) <= 1e-10 * force / L0**2
+
+
+def branched_chain(m=12, seed=0):
+    """A periodic chain along x with random side branches: a network that spans x."""
+    rng = np.random.default_rng(seed)
+    d = 2 * R0 - C.delta0
+    x = [[-0.5 * m * d + (k + 0.5) * d, 0.0, 0.0] for k in range(m)]
+    bonds = [(k, (k + 1) % m) for k in range(m)]
+    for k in range(0, m, 3):
+        u = rng.normal(size=3)
+        u[0] = 0
+        u /= np.linalg.norm(u)
+        x.append(list(np.array(x[k]) + d * u))
+        bonds.append((k, len(x) - 1))
+    return np.array(x), bonds, m * d
+
+
+def test_h23_stretching_work_and_ledger_closure():
+    """Quasi-static stretch (v_b = 5 cm/s, k_n = 0.3) of a spanning network: the integral of the
+    instantaneous virial P_x over dV equals the change in mechanical energy + dissipation (1e-3), and
+    the ledger, boundary work included, closes."""
+    x, bonds, Lx = branched_chain()
+    L0 = 12 * R0
+    vs = VirialStress(every=50)
+    led = EnergyLedger(every=50)
+    model = gf.JKRDominikTielens(material="ice", damping_coefficient=0.3)
+    vb = 0.05
+    box = gf.MovingPeriodic((Lx, L0, L0), boundary_speed=vb)
+    sim = gf.Simulation(x, model=model, boundary=box, contacts=bonds, observers=[vs, led])
+    sim.run(200_000)
+    a = led.as_arrays()
+    r = vs.as_arrays()
+    assert sim.box[0] == pytest.approx(Lx + 2 * vb * sim.time, rel=1e-9)  # L_x = L0 + 2 v_b t (T19 Eq. 11)
+    w_ledger = a["boundary_work"][-1]
+    assert w_ledger > 0
+    # dV per step is constant: the integral is (sum over windows of mean P_x x steps) dV_step
+    dv_step = L0 * L0 * 2 * vb * sim.dt
+    w_virial = np.sum(r["tensile_stress"][1:] * r["window_steps"][1:]) * dv_step
+    de = (a["total"][-1] + a["boundary_work"][-1]) - (a["total"][0] + a["boundary_work"][0])  # mech + diss change
+    assert w_virial == pytest.approx(de, rel=1e-3)
+    assert w_ledger == pytest.approx(w_virial, rel=1e-3)
+    scale = max(abs(a["boundary_work"]).max(), abs(a["stored_normal"]).max())
+    assert np.max(np.abs(a["total"] - a["total"][0])) <= 1e-3 * scale
+
+
+def test_percolation_refusal():
+    x, bonds, _ = branched_chain()
+    L = 40 * R0  # the chain no longer closes on itself through the box
+    open_chain = [b for b in bonds if set(b) != {0, 11}]  # drop the bond that closes through the box
+    sim = gf.Simulation(x, model=MODEL, boundary=gf.Periodic((L, L, L)), contacts=open_chain)
+    with pytest.raises(PercolationError, match="does not span"):
+        run_stages(sim, [Stretch(boundary_speed=0.1, grid=100)])
+
+
+def test_fast_stretch_warns():
+    x, bonds, Lx = branched_chain()
+    sim = gf.Simulation(x, model=MODEL, boundary=gf.Periodic((Lx, 12 * R0, 12 * R0)), contacts=bonds)
+    st = Stretch(boundary_speed=50.0, grid=100)
+    with pytest.warns(PhysicsWarning, match="c_s,eff"):
+        st.start(sim, {})
+
+
+SMALL = dict(n=32, phi_init=0.25, compression_rate=3e-4, boundary_speed=2.0, seed=4, window=1000)
+
+
+def test_restart_is_bitwise(tmp_path):
+    cfg = TensileConfig(**SMALL)
+    ref = run_tensile(cfg, out=str(tmp_path / "ref.h5"), plots=False)
+    # interrupt at a checkpoint during compression, resume; then again during stretching
+    out = str(tmp_path / "cut.h5")
+    total = ref["steps"]
+    for stop in (total // 3, total - 2000):
+        r = run_tensile(cfg, out=out, checkpoint_every=1000, max_steps=stop, plots=False)
+        assert r["interrupted_at_step"] >= stop
+    res = run_tensile(cfg, out=out, checkpoint_every=1000, plots=False)
+    for k in ("tensile_strength_Pa", "phi_at_peak", "steps", "contacts_end"):
+        assert res[k] == ref[k], k
+    import h5py
+
+    with h5py.File(tmp_path / "ref.h5") as a, h5py.File(out) as b:
+        assert np.array_equal(a["particles/all/position/value"][-1], b["particles/all/position/value"][-1])
+        assert np.array_equal(a["observables/tensile_stress/value"][()], b["observables/tensile_stress/value"][()])
+        for ds in ("observables/tensile_stress/value", "observables/filling_factor/value", "particles/all/position/value"):
+            assert "unit" in a[ds].attrs
+
+
+def test_kill9_resume(tmp_path):
+    """kill -9 at a random moment; the output is never corrupt and the resumed run reaches the same result."""
+    import h5py
+
+    args = [sys.executable, "-m", "granular_fw.cli", "tensile", "--n", "32", "--phi-init", "0.25",
+            "--compression-rate", "3e-4", "--v-b", "2.0", "--seed", "4", "--window", "1000"]
+    ref = tmp_path / "ref.json"
+    subprocess.run(args + ["--out", str(tmp_path / "ref.h5"), "--json", str(ref)], check=True, capture_output=True)
+    out = tmp_path / "run.h5"
+    proc = subprocess.Popen(args + ["--out", str(out), "--checkpoint-every", "2000"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    ckpt = str(out) + ".ckpt"
+    t0 = time.time()
+    while not os.path.exists(ckpt) and time.time() - t0 < 120:
+        time.sleep(0.05)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert os.path.exists(ckpt)
+    with h5py.File(out) as h:  # the last flushed file is complete
+        assert h["particles/all/position/value"].shape[-1] == 3
+    res = tmp_path / "res.json"
+    subprocess.run(args + ["--out", str(out), "--checkpoint-every", "2000", "--json", str(res)], check=True,
+                   capture_output=True)
+    a, b = json.loads(ref.read_text()), json.loads(res.read_text())
+    for k in ("tensile_strength_Pa", "phi_at_peak", "steps"):
+        assert a[k] == b[k], k
+    assert not os.path.exists(ckpt)
+
+
+def test_config_errors(tmp_path):
+    bad = tmp_path / "run.toml"
+    bad.write_text("n = 1024\nphi_inti = 0.1\n")
+    with pytest.raises(ValueError, match="phi_inti"):
+        TensileConfig.from_toml(bad)
+    with pytest.raises(ValueError, match="n must be a power of two"):
+        TensileConfig(n=1000)
+    with pytest.raises(ValueError, match="phi_init"):
+        TensileConfig(phi_init=0.9)
+    with pytest.raises(ValueError, match="v_b"):
+        TensileConfig(boundary_speed=-1)
+    good = tmp_path / "ok.toml"
+    good.write_text('n = 256\nphi_init = 0.3\nmaterial = "silicate"\nradius = 6e-7\n')
+    cfg = TensileConfig.from_toml(good)
+    assert cfg.n == 256 and cfg.model().constants.r0 == 6e-7
