@@ -1,0 +1,205 @@
+"""Physics validation runs behind docs/tensile.md (and tests/test_validation.py).
+
+    python benchmarks/tensile_validation.py stretch --n 1024 --phi-init 0.2 --seeds 1 2 3
+    python benchmarks/tensile_validation.py compress --n 1024 --seed 1 --rate 1e-5 --beta 0.25
+    python benchmarks/tensile_validation.py figures
+
+Results go to benchmarks/results/validation/*.json, figures to docs/img/tensile_*.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+RES = os.path.join(HERE, "results", "validation")
+IMG = os.path.join(HERE, "..", "docs", "img")
+
+
+def stretch(n, phi_init, seed, v_b=1.0, rate=1e-5, beta=0.25, out_dir=RES, threads=None):
+    from granular_fw.protocol.tensile import TensileConfig, _stretch_slice, run_tensile
+
+    os.makedirs(out_dir, exist_ok=True)
+    cfg = TensileConfig(n=n, phi_init=phi_init, seed=seed, boundary_speed=v_b, compression_rate=rate,
+                        max_speed_ratio=beta, threads=threads)
+    tag = f"stretch_n{n}_phi{phi_init}_s{seed}_vb{v_b}"
+    res = run_tensile(cfg, out=os.path.join(out_dir, tag + ".h5"), plots=False)
+    import h5py
+
+    with h5py.File(os.path.join(out_dir, tag + ".h5")) as h:
+        o = h["observables"]
+        res["curve_step"] = o["tensile_stress/step"][()].tolist()
+        res["curve_px"] = o["tensile_stress/value"][()].tolist()
+        res["curve_phi"] = o["filling_factor/value"][()].tolist()
+        res["energy"] = {k: o["energy"][k]["value"][()].tolist() for k in o["energy"]}
+        res["energy_step"] = o["energy/total/step"][()].tolist()
+    res["config"] = dict(n=n, phi_init=phi_init, seed=seed, v_b=v_b, rate=rate, beta=beta)
+    with open(os.path.join(out_dir, tag + ".json"), "w") as fh:
+        json.dump(res, fh)
+    return res
+
+
+def compress(n, seed, rate, beta, target=0.3, out_dir=RES, window=5000):
+    from granular_fw.protocol.tensile import TensileConfig, run_compress
+
+    os.makedirs(out_dir, exist_ok=True)
+    cfg = TensileConfig(n=n, phi_init=target, seed=seed, compression_rate=rate, max_speed_ratio=beta, window=window)
+    tag = f"compress_n{n}_s{seed}_cv{rate}_b{beta}"
+    t0 = time.perf_counter()
+    res = run_compress(cfg, [target], out=os.path.join(out_dir, tag + ".h5"))
+    r = res["records"]
+    out = {"phi": r["filling_factor"].tolist(), "pressure": r["pressure"].tolist(), "steps": res["steps"],
+           "wall_time_s": time.perf_counter() - t0, "config": dict(n=n, seed=seed, rate=rate, beta=beta)}
+    with open(os.path.join(out_dir, tag + ".json"), "w") as fh:
+        json.dump(out, fh)
+    return out
+
+
+def binned(phi, p, edges):
+    phi, p = np.asarray(phi), np.asarray(p)
+    out = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        m = (phi >= lo) & (phi < hi)
+        out.append(np.mean(p[m]) if m.any() else np.nan)
+    return np.array(out)
+
+
+def compression_checks(runs):
+    """Slope of log P vs log phi over 0.01-0.1 and level against Eq. 9, per run."""
+    import granular_fw as gf
+    from granular_fw.physics import compressive_strength_eq9
+
+    ice = gf.material("ice")
+    rows = []
+    for r in runs:
+        phi, p = np.asarray(r["phi"]), np.asarray(r["pressure"])
+        m = (phi >= 0.01) & (phi <= 0.1) & (p > 0)
+        slope = np.polyfit(np.log(phi[m]), np.log(p[m]), 1)[0] if m.sum() > 3 else np.nan
+        ratio = np.exp(np.mean(np.log(p[m] / compressive_strength_eq9(ice, phi[m])))) if m.any() else np.nan
+        rows.append(dict(config=r["config"], slope=float(slope), level_over_eq9=float(ratio), steps=r["steps"],
+                         wall_time_s=r["wall_time_s"]))
+    return rows
+
+
+def figures():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    import granular_fw as gf
+    from granular_fw.physics import compressive_strength_eq9, tensile_strength_eq33
+
+    ice = gf.material("ice")
+    os.makedirs(IMG, exist_ok=True)
+    st = [json.load(open(f)) for f in sorted(glob.glob(os.path.join(RES, "stretch_*.json")))]
+    if st:
+        fig, ax = plt.subplots(figsize=(6, 4.2))
+        for r in st:
+            phi, px, steps = np.array(r["curve_phi"]), np.array(r["curve_px"]), np.array(r["curve_step"])
+            sel = steps > steps[np.argmax(phi)] if len(steps) else slice(None)
+            sel = phi <= r["phi_init"] * 1.0001
+            sel &= np.arange(len(phi)) >= np.argmax(phi >= r["phi_init"] * 0.999)
+            ax.plot(phi[sel], px[sel], "-", lw=1, label=f"N={r['config']['n']} seed {r['config']['seed']}")
+        g = np.linspace(0.05, 0.2, 40)
+        ax.plot(g, compressive_strength_eq9(ice, g), "y-", label="compressive strength, Eq. 9 (E_roll of T19)")
+        phis = sorted({r["phi_init"] for r in st})
+        for p0 in phis:
+            ax.axhline(float(tensile_strength_eq33(ice, p0)), color="k", ls="--", lw=0.8)
+        ax.text(0.98, 0.95, "dashed: Eq. 33 at $\\phi_{init}$", transform=ax.transAxes, ha="right", va="top", fontsize=8)
+        ax.invert_xaxis()
+        ax.set_xlabel(r"$\phi$")
+        ax.set_ylabel(r"$P_x$ [Pa] (window mean)")
+        ax.legend(fontsize=7, loc="center right")
+        fig.tight_layout()
+        fig.savefig(os.path.join(IMG, "tensile_px_phi.png"), dpi=130)
+        plt.close(fig)
+        # Fig. 9 analogue from the first run
+        r = st[0]
+        e = {k: np.array(v) for k, v in r["energy"].items()}
+        estep = np.array(r["energy_step"])
+        cstep, cphi = np.array(r["curve_step"]), np.array(r["curve_phi"])
+        s0 = cstep[np.argmax(cphi >= r["phi_init"] * 0.999)]
+        m = estep >= s0
+        phi_e = np.interp(estep[m], cstep, cphi)
+        fig, ax = plt.subplots(figsize=(6, 4.2))
+        tot = 0
+        for ch in ("normal", "sliding", "rolling", "twisting", "damping"):
+            y = e["dissipated_" + ch][m] - e["dissipated_" + ch][m][0]
+            tot = tot + y
+            ax.plot(phi_e, np.where(y > 0, y, np.nan), label=ch)
+        ax.plot(phi_e, tot, "k", label="total")
+        ax.axvline(r["phi_at_peak"], color="gray", lw=0.8)
+        ax.set_yscale("log")
+        ax.invert_xaxis()
+        ax.set_xlabel(r"$\phi$")
+        ax.set_ylabel("energy dissipated since the stretch began [J]")
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(os.path.join(IMG, "tensile_dissipation.png"), dpi=130)
+        plt.close(fig)
+    cp = [json.load(open(f)) for f in sorted(glob.glob(os.path.join(RES, "compress_*.json")))]
+    if cp:
+        fig, ax = plt.subplots(figsize=(6, 4.2))
+        for r in cp:
+            phi, p = np.array(r["phi"]), np.array(r["pressure"])
+            ok = p > 0
+            c = r["config"]
+            ax.loglog(phi[ok], p[ok], ".", ms=3, label=f"N={c['n']}, C_v={c['rate']:g}, beta={c['beta']:g}")
+        g = np.logspace(-2.3, np.log10(0.3), 50)
+        ax.loglog(g, compressive_strength_eq9(ice, g), "y-", label="Eq. 9, E_roll of T19 Eq. 1")
+        ax.loglog(g, compressive_strength_eq9(ice, g, "w07"), "y:", label="Eq. 9, E_roll of W07 (half)")
+        ax.set_xlabel(r"$\phi$")
+        ax.set_ylabel("compressive pressure [Pa]")
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(os.path.join(IMG, "compress_p_phi.png"), dpi=130)
+        plt.close(fig)
+    summary = {"stretch": [{k: r[k] for k in ("phi_init", "tensile_strength_Pa", "phi_at_peak_over_phi_init",
+                                              "eq33_prediction_Pa", "ratio_to_eq33", "steps", "particle_steps",
+                                              "wall_time_s")} | {"config": r["config"]} for r in st],
+               "compress": compression_checks(cp)}
+    with open(os.path.join(RES, "summary.json"), "w") as fh:
+        json.dump(summary, fh, indent=1)
+    print(json.dumps(summary, indent=1))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    s = sub.add_parser("stretch")
+    s.add_argument("--n", type=int, default=1024)
+    s.add_argument("--phi-init", type=float, default=0.2)
+    s.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    s.add_argument("--v-b", type=float, default=1.0)
+    s.add_argument("--rate", type=float, default=1e-5)
+    s.add_argument("--beta", type=float, default=0.25)
+    c = sub.add_parser("compress")
+    c.add_argument("--n", type=int, default=1024)
+    c.add_argument("--seed", type=int, default=1)
+    c.add_argument("--rate", type=float, default=1e-5)
+    c.add_argument("--beta", type=float, default=0.25)
+    c.add_argument("--target", type=float, default=0.3)
+    sub.add_parser("figures")
+    a = ap.parse_args(argv)
+    if a.cmd == "stretch":
+        for seed in a.seeds:
+            r = stretch(a.n, a.phi_init, seed, a.v_b, a.rate, a.beta)
+            print(seed, r["tensile_strength_Pa"], r["phi_at_peak_over_phi_init"], r["ratio_to_eq33"], r["wall_time_s"])
+    elif a.cmd == "compress":
+        r = compress(a.n, a.seed, a.rate, a.beta, a.target)
+        print(compression_checks([r]))
+    else:
+        figures()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
