@@ -56,7 +56,7 @@ class Simulation:
     dt : time step [s] (default ``model.default_dt()``, 0.1 t_c for JKR-DT); refused above the bound
     effects : subset of ``model.effects`` to compile in (default all)
     contacts : (M, 2) index pairs that start in contact (e.g. hit-and-stick contacts at d = 2 r0)
-    skin : neighbour-list skin [m] (default 0.1 r0)
+    skin : neighbour-list skin [m] (default 0.3 r0: fewer rebuilds for a few more listed pairs)
     threads : numba threads (default: numba's default)
     parallel : compile the threaded step (default: N >= 2048; small scenes are faster serial)
     """
@@ -84,7 +84,7 @@ class Simulation:
         self.effects = self.model.check_effects(effects)
         self.dt = self.integrator.check_dt(self.model.default_dt() if dt is None else float(dt), self.model)
         r0 = self.model.radius
-        self.skin = 0.1 * r0 if skin is None else float(skin)
+        self.skin = 0.3 * r0 if skin is None else float(skin)
         if not (self.skin > 0 and math.isfinite(self.skin)):
             raise ValueError(f"skin must be a finite length > 0 [m], got {skin!r}")
         self.rc = self.model.interaction_range() + self.skin
@@ -282,7 +282,7 @@ class Simulation:
             "kinetic_translational": 0.5 * m.mass * float(np.sum(self.v * self.v)),
             "kinetic_rotational": 0.5 * m.moment_of_inertia * float(np.sum(self.w * self.w)),
         }
-        stored = _energy_pass(m, self.effects)(self._params, self.x, self.box, self.pi, self.pj, self.touching, self.hist)
+        stored = _energy_pass(m, self.effects, self.parallel)(self._params, self.x, self.box, self.pi, self.pj, self.touching, self.hist)
         for c, name in enumerate(m.stored_channels):
             out["stored_" + name] = float(stored[c])
         if self.ledger_on:
@@ -398,15 +398,19 @@ def _pair_kernel(model, effects, ledger):
     return cache[key]
 
 
-def _energy_pass(model, effects):
-    key = (type(model), effects)
+def _energy_pass(model, effects, parallel):
+    key = (type(model), effects, bool(parallel))
     if key not in _ENERGY_CACHE:
-        kern = model.build_energy_kernel(effects)
-        _ENERGY_CACHE[key] = builder.build_energy_pass(kern, len(model.stored_channels))
+        kkey = (type(model), effects)
+        if kkey not in _ENERGY_KERNELS:
+            _ENERGY_KERNELS[kkey] = model.build_energy_kernel(effects)
+        kern = _ENERGY_KERNELS[kkey]
+        _ENERGY_CACHE[key] = builder.build_energy_pass(kern, len(model.stored_channels), bool(parallel))
     return _ENERGY_CACHE[key]
 
 
 _PAIR_CACHE: dict = {}
 _ENERGY_CACHE: dict = {}
+_ENERGY_KERNELS: dict = {}
 
 __all__ = ["Simulation", "minimum_image", "OPEN_LENGTH"]

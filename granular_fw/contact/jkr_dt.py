@@ -32,7 +32,7 @@ SIX_THIRD = 6.0 ** (1.0 / 3.0)
 X_BREAK = 6.0 ** (-1.0 / 3.0)  # sqrt(u) at the breaking point u = 6^(-2/3)
 
 # per-contact history columns
-H_NIX, H_NIY, H_NIZ, H_NJX, H_NJY, H_NJZ, H_PHI, H_DELTA, H_ROOT = range(9)
+H_NIX, H_NIY, H_NIZ, H_NJX, H_NJY, H_NJZ, H_PHI, H_DELTA, H_ROOT, H_RATE = range(10)
 
 
 def _material_converter(value):
@@ -176,7 +176,7 @@ class JKRDominikTielens(ContactModel):
     history_fields: ClassVar[tuple] = (
         "pointer_i_x", "pointer_i_y", "pointer_i_z",
         "pointer_j_x", "pointer_j_y", "pointer_j_z",
-        "twist_angle", "previous_overlap", "sqrt_contact_radius_ratio",
+        "twist_angle", "previous_overlap", "sqrt_contact_radius_ratio", "previous_overlap_rate",
     )
     dissipation_channels: ClassVar[tuple] = ("normal", "damping", "sliding", "rolling", "twisting")
     stored_channels: ClassVar[tuple] = ("normal", "sliding", "rolling", "twisting")
@@ -185,15 +185,19 @@ class JKRDominikTielens(ContactModel):
     material: Material = attrs.field(default="ice", converter=_material_converter)
     damping_coefficient: float = attrs.field(default=0.01, converter=float, validator=_nonneg)
     twist_shear: str = attrs.field(default="half")
+    _constants: object = attrs.field(init=False, repr=False, eq=False, alias="_constants")
 
     @twist_shear.validator
     def _check_twist(self, attribute, value):
         if value not in ("half", "full", "reduced"):
             raise ValueError(f"twist_shear must be 'half', 'full' or 'reduced', got {value!r}")
 
+    def __attrs_post_init__(self):
+        object.__setattr__(self, "_constants", derived(self.material, self.twist_shear))
+
     @property
     def constants(self):
-        return derived(self.material, self.twist_shear)
+        return self._constants
 
     @property
     def radius(self):
@@ -339,7 +343,11 @@ class JKRDominikTielens(ContactModel):
                 rate = (delta - delta_old) / dt  # backward difference: correct across moving images
                 fn += p.damping * rate
                 if LEDGER:
-                    diss[row, 1] += p.damping * rate * rate * dt
+                    # c dt (3 r^2 + r_old^2)/4: the trapezoid work of the damping force over the step
+                    # plus (r - r_old)^2/4 >= 0, so the booking is never negative and closes to O(dt^2)
+                    rate_old = rate if touching != 1 else hist[k, H_RATE]
+                    diss[row, 1] += p.damping * dt * 0.25 * (3.0 * rate * rate + rate_old * rate_old)
+                hist[k, H_RATE] = rate
             f = scale(fn, n)
             tqi = (0.0, 0.0, 0.0)
             tqj = (0.0, 0.0, 0.0)

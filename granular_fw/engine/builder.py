@@ -134,7 +134,7 @@ def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, viri
                     dx2, m02 = minimum_image(x[i2, 0] - x[j2, 0], box[0], box[3])
                     dy2, m12 = minimum_image(x[i2, 1] - x[j2, 1], box[1], box[4])
                     dz2, m22 = minimum_image(x[i2, 2] - x[j2, 2], box[2], box[5])
-                    if USES_VEL:
+                    if USES_VEL and not first:  # the initial pass has no step behind it
                         dvx2 = v[i2, 0] - v[j2, 0] - m02 * box[6]
                         dvy2 = v[i2, 1] - v[j2, 1] - m12 * box[7]
                         dvz2 = v[i2, 2] - v[j2, 2] - m22 * box[8]
@@ -297,10 +297,10 @@ def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, viri
 
 
 @functools.cache
-def build_energy_pass(energy, n_stored):
+def build_energy_pass(energy, n_stored, parallel=True):
     NS = max(int(n_stored), 1)
 
-    @njit(parallel=True)
+    @njit(parallel=bool(parallel))
     def stored(p, x, box, pi, pj, touching, hist):
         npair = pi.shape[0]
         nch = (npair + CHUNK - 1) // CHUNK

@@ -73,7 +73,18 @@ def _cell_grid(x, box, rc):
             ustart[u] = s
             u += 1
     ustart[nu] = n
-    return ncell, cells, order, ukeys, ustart
+    # dense table of cell starts when the grid is not much larger than N (compressed periodic boxes):
+    # a direct lookup instead of a binary search per neighbour cell
+    total = ncell[0] * ncell[1] * ncell[2]
+    if total <= 8 * n + 64:
+        dense = np.zeros(total + 1, dtype=np.int64)
+        for s in range(n):
+            dense[skeys[s] + 1] += 1
+        for q in range(total):
+            dense[q + 1] += dense[q]
+    else:
+        dense = np.zeros(0, dtype=np.int64)
+    return ncell, cells, order, ukeys, ustart, dense
 
 
 @njit(inline="always")
@@ -87,7 +98,7 @@ def _offsets(nc, periodic):
 
 
 @njit(parallel=True, cache=True)
-def _scan(x, box, rc, ncell, cells, order, ukeys, ustart, count, start, out_j, fill):
+def _scan(x, box, rc, ncell, cells, order, ukeys, ustart, dense, count, start, out_j, fill):
     n = x.shape[0]
     rc2 = rc * rc
     lo0, hi0 = _offsets(ncell[0], box[3] > 0.0)
@@ -115,10 +126,16 @@ def _scan(x, box, rc, ncell, cells, order, ukeys, ustart, count, start, out_j, f
                     elif cx < 0 or cx >= ncell[0]:
                         continue
                     key = cx + ncell[0] * (cy + ncell[1] * cz)
-                    u = np.searchsorted(ukeys, key)
-                    if u >= ukeys.shape[0] or ukeys[u] != key:
-                        continue
-                    for s in range(ustart[u], ustart[u + 1]):
+                    if dense.shape[0] > 0:
+                        s0 = dense[key]
+                        s1 = dense[key + 1]
+                    else:
+                        u = np.searchsorted(ukeys, key)
+                        if u >= ukeys.shape[0] or ukeys[u] != key:
+                            continue
+                        s0 = ustart[u]
+                        s1 = ustart[u + 1]
+                    for s in range(s0, s1):
                         j = order[s]
                         if j <= i:
                             continue
@@ -153,16 +170,16 @@ def build_pairs(x, box, rc):
     for a in range(3):
         if box[3 + a] > 0.0 and box[a] <= 2.0 * rc:
             raise ValueError("periodic box edge must exceed twice the neighbour cutoff")
-    ncell, cells, order, ukeys, ustart = _cell_grid(x, box, rc)
+    ncell, cells, order, ukeys, ustart, dense = _cell_grid(x, box, rc)
     count = np.zeros(n, dtype=np.int64)
     start = np.zeros(n + 1, dtype=np.int64)
     dummy = np.empty(0, dtype=np.int32)
-    _scan(x, box, rc, ncell, cells, order, ukeys, ustart, count, start, dummy, False)
+    _scan(x, box, rc, ncell, cells, order, ukeys, ustart, dense, count, start, dummy, False)
     for i in range(n):
         start[i + 1] = start[i] + count[i]
     npair = start[n]
     pj = np.empty(npair, dtype=np.int32)
-    _scan(x, box, rc, ncell, cells, order, ukeys, ustart, count, start, pj, True)
+    _scan(x, box, rc, ncell, cells, order, ukeys, ustart, dense, count, start, pj, True)
     pi = np.empty(npair, dtype=np.int32)
     for i in range(n):
         for k in range(start[i], start[i + 1]):

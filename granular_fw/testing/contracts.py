@@ -497,7 +497,7 @@ class ContactModelContract:
             "other parameter values made numba compile a new signature (param_values types changed?)")
         full = frozenset(cls.effects)
         assert _pair_kernel(model, full, True) is _pair_kernel(model_variant, full, True)
-        assert _energy_pass(model, full) is _energy_pass(model_variant, full)
+        assert _energy_pass(model, full, False) is _energy_pass(model_variant, full, False)
         if len(cls.effects) > 1:
             only = frozenset({"normal"})
             assert _pair_kernel(model, only, True) is not _pair_kernel(model, full, True)
