@@ -43,7 +43,7 @@ class Compress(Protocol):
     name: ClassVar[str] = "compress"
     targets: tuple = attrs.field(converter=lambda t: tuple(sorted(float(x) for x in np.atleast_1d(t))))
     rate: float = attrs.field(default=1e-5, converter=float)  # C_v
-    max_speed_ratio: float | None = 0.25  # beta; None: constant C_v
+    max_speed_ratio: float | None = 1.0  # beta; None: constant C_v
     grid: int = attrs.field(default=100, validator=_pos_int)
     reached: list = attrs.field(factory=list)
     start_step: int = 0
@@ -79,12 +79,17 @@ class Compress(Protocol):
         _set_rates(sim, strain=(r, r, r))
         cs = float(sound_speed_eq10(sim.model.material, sim.filling_factor()))
         face = 0.5 * abs(r) * sim.box[0]
+        # c_s,eff describes a network that spans the box; before the aggregate touches its images
+        # there is nothing to propagate sound across, so only then is a fast face a problem
         if face > 0.3 * cs and not context.get("_warned_compress"):
-            context["_warned_compress"] = True
-            warnings.warn(
-                f"compression face speed {face:.3g} m/s exceeds 0.3 c_s,eff = {0.3 * cs:.3g} m/s at phi = "
-                f"{sim.filling_factor():.3g}: the compression is not static (lower the rate C_v)",
-                PhysicsWarning, stacklevel=2)
+            from ..aggregates import percolates
+
+            if percolates(sim.x, sim.contacts(), sim.box[0:3].copy()):
+                context["_warned_compress"] = True
+                warnings.warn(
+                    f"compression face speed {face:.3g} m/s exceeds 0.3 c_s,eff = {0.3 * cs:.3g} m/s at phi = "
+                    f"{sim.filling_factor():.3g} with a spanning network: the compression is not static "
+                    f"(lower the rate C_v or the cap max_speed_ratio)", PhysicsWarning, stacklevel=2)
 
     def done(self, sim, context):
         phi = sim.filling_factor()

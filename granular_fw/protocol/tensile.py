@@ -53,8 +53,8 @@ class TensileConfig:
     n: int = attrs.field(default=1024, validator=_pow2)
     phi_init: float = attrs.field(default=0.2, converter=float, validator=_in(0, 0.6, "phi_init"))
     boundary_speed: float = attrs.field(default=1.0, converter=float, validator=_in(0, 100, "v_b", "m/s"))
-    compression_rate: float = attrs.field(default=1e-5, converter=float, validator=_in(0, 1e-2, "C_v"))
-    max_speed_ratio: float = attrs.field(default=0.25, converter=float, validator=_in(0, 1, "beta"))
+    compression_rate: float = attrs.field(default=1e-4, converter=float, validator=_in(0, 1e-2, "C_v"))
+    max_speed_ratio: float = attrs.field(default=1.0, converter=float, validator=_in(0, 10, "beta"))
     relax_steps: int = 0
     window: int | None = None
     seed: int = 1
