@@ -151,6 +151,7 @@ def test_percolation_refusal():
 def test_fast_stretch_warns():
     x, bonds, Lx = branched_chain()
     sim = gf.Simulation(x, model=MODEL, boundary=gf.Periodic((Lx, 12 * R0, 12 * R0)), contacts=bonds)
+    sim.prime()
     st = Stretch(boundary_speed=50.0, grid=100)
     with pytest.warns(PhysicsWarning, match="c_s,eff"):
         st.start(sim, {})
