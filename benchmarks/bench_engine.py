@@ -44,7 +44,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 CACHE_DIR = os.path.join(HERE, ".cache")
 RESULTS_DIR = os.path.join(HERE, "results")
-CACHE_VERSION = 2
+CACHE_VERSION = 3
 
 TARGETS = {"ns_1thread_N16384": 120.0, "ns_2threads_N16384": 65.0, "ratio_65536_vs_1024": 1.3}
 REFERENCE = {"lammps_serial_N16384": 430.0, "lammps_2ranks_N16384": 230.0,
@@ -338,8 +338,13 @@ def make_model(damping=0.01):
 
 
 def make_sim(agg, *, threads, observers=True, effects=None, dt=None, every=OBS_EVERY, order=None,
-             boundary_speed=BOUNDARY_SPEED, model=None, skin=None):
-    """The benchmark scene: MovingPeriodic box (x faces at +-v_b), all effects, ledger + virial."""
+             boundary_speed=BOUNDARY_SPEED, model=None, skin=None, seed_contacts=True):
+    """The benchmark scene: MovingPeriodic box (x faces at +-v_b), all effects, ledger + virial.
+
+    The relaxed contacts are seeded (``contacts=``): a contact that the engine creates itself in its first
+    force evaluation gets previous overlap 0, i.e. a damping rate delta/dt on the first step (a spurious
+    dissipation ~ c delta0^2 / dt per contact, 1.2e-14 J at N = 1024 and dt = 0.1 t_c; see
+    docs/performance.md). ``seed_contacts=False`` shows it."""
     import granular_fw as gf
     from granular_fw.observe.ledger import EnergyLedger
     from granular_fw.observe.virial import VirialStress
@@ -347,12 +352,17 @@ def make_sim(agg, *, threads, observers=True, effects=None, dt=None, every=OBS_E
     model = model or make_model()
     L = float(agg["L"])
     x, v, w = agg["x"], agg["v"], agg["w"]
+    pairs = agg["pairs"] if seed_contacts else None
     if order is not None:
         x, v, w = x[order], v[order], w[order]
+        if pairs is not None:
+            inv = np.empty_like(order)
+            inv[order] = np.arange(order.shape[0])
+            pairs = inv[pairs]
     obs = [EnergyLedger(every=every), VirialStress(every=every)] if observers else []
     return gf.Simulation(x, velocities=v, spins=w, model=model,
                          boundary=gf.MovingPeriodic((L, L, L), boundary_speed=boundary_speed, axis=0),
-                         observers=obs, effects=effects, dt=dt, threads=threads, skin=skin)
+                         observers=obs, effects=effects, dt=dt, threads=threads, skin=skin, contacts=pairs)
 
 
 def contact_set(sim):
@@ -781,6 +791,7 @@ def profile(agg, *, threads=(1, 2), steps=1000, warmup=200, effects_scan=True, s
             neighbor.incidence(npi, npj, n)
 
         rebuild()
+        res.setdefault("neighbour_whatif", {})[th] = neighbour_whatif(s, log=log)
         t_build = _timeit(lambda: neighbor.build_pairs(s.x, s.box, rc), 5)
         t_reb = _timeit(rebuild, 5)
         # the whole step, as the benchmark runs it, and without observers (no ledger, no virial compiled
@@ -795,17 +806,23 @@ def profile(agg, *, threads=(1, 2), steps=1000, warmup=200, effects_scan=True, s
                    pair_geometry_only=ns(t_geom), gather_pass=ns(t_gather), integrate_halves=ns(t_int),
                    rebuild_once=ns(t_reb), build_pairs_once=ns(t_build), rebuilds_per_step=nreb / steps,
                    rebuild_amortised=ns(t_reb) * nreb / steps)
+        tf = engine_direct(s, nsteps=0, phase=2, calls=15)
+        tsn = engine_direct(s, nsteps=100, phase=0, calls=3)
+        row["engine_force_evaluation"] = None if tf is None else ns(tf)
+        row["engine_step_without_rebuilds"] = None if tsn is None else ns(tsn / 100)
         row["sum_of_parts"] = row["pair_pass"] + row["gather_pass"] + row["integrate_halves"] + row["rebuild_amortised"]
         row["unaccounted"] = row["full_step"] - row["sum_of_parts"]
         row["pair_pass_per_pair_ns"] = t_pair / npair * 1e9
         res["threads"][th] = row
         log(f"  profile N={n} threads={th} ({clock} time): " + ", ".join(
             f"{k} {v:.3g}" for k, v in row.items() if isinstance(v, float)))
+        _use_cpu_clock(th)
     _use_cpu_clock(1)
     if effects_scan:
         ks = make_sim(agg, threads=1)
         ks.run(warmup)
-        res["kernel_scan"] = kernel_scan(ks, log=log)
+        res["subkernels"] = subkernel_costs(ks, reps=max(int(2e7 // n), 20), log=log)
+        res["kernel_scan"] = kernel_scan(ks, log=log, rounds=max(30, int(2e6 // n)))
     if sort_scan:
         th = threads[0]
         clock = _use_cpu_clock(th)
@@ -829,6 +846,29 @@ def profile(agg, *, threads=(1, 2), steps=1000, warmup=200, effects_scan=True, s
     return res
 
 
+def engine_direct(s, *, nsteps, phase, skin=None, calls=5):
+    """Time the engine's own compiled ``advance`` called directly on a copy of the state of ``s``:
+    phase 2 = one force evaluation (pair pass + gather + reductions), phase 0 with a huge skin =
+    ``nsteps`` full steps that never stop for a rebuild. Returns seconds per call (minimum), or None
+    where the engine's private signature differs from the one this was written for (329d375)."""
+    m = s.model
+    best = None
+    for _ in range(calls):
+        args = [int(nsteps), int(phase), s.dt, s._params, s.x.copy(), s.v.copy(), s.w.copy(), s.f.copy(),
+                s.tau.copy(), s.rot.copy(), s.disp.copy(), 1.0 / m.mass, 1.0 / m.moment_of_inertia, m.mass,
+                s.box.copy(), s.box_ref.copy(), 1e300 if skin is None else skin, s.pi, s.pj, s.touching.copy(),
+                s.hist.copy(), s.fc.copy(), s.ti.copy(), s.tj.copy(), s.inc_start, s.inc, s.diss_total.copy(),
+                s.work.copy(), s.accum.copy(), s.counters.copy()]
+        try:
+            t0 = _clock()
+            s._advance(*args)
+            t = _clock() - t0
+        except (TypeError, AttributeError):
+            return None
+        best = t if best is None else min(best, t)
+    return best
+
+
 def at_yield(s):
     """Fractions of touching contacts on the sliding / rolling / twisting yield limit."""
     c = s.model.constants
@@ -847,9 +887,248 @@ def at_yield(s):
 
 
 # ------------------------------------------------------------------------------------------------
+# what-if: the neighbour search with a dense cell table (periodic boxes), to compare with build_pairs
+# ------------------------------------------------------------------------------------------------
+@njit(cache=True)
+def _dense_cells(x, box, rc):
+    n = x.shape[0]
+    nc = np.empty(3, dtype=np.int64)
+    size = np.empty(3)
+    for a in range(3):
+        nc[a] = max(int(box[a] / rc), 1)
+        size[a] = box[a] / nc[a]
+    ncells = nc[0] * nc[1] * nc[2]
+    cells = np.empty((n, 3), dtype=np.int64)
+    cstart = np.zeros(ncells + 1, dtype=np.int64)
+    keys = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        for a in range(3):
+            c = int(np.floor((x[i, a] + 0.5 * box[a]) / size[a])) % nc[a]
+            cells[i, a] = c
+        keys[i] = cells[i, 0] + nc[0] * (cells[i, 1] + nc[1] * cells[i, 2])
+        cstart[keys[i] + 1] += 1
+    for k in range(ncells):
+        cstart[k + 1] += cstart[k]
+    cursor = cstart[:ncells].copy()
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        order[cursor[keys[i]]] = i
+        cursor[keys[i]] += 1
+    return nc, cells, order, cstart
+
+
+@njit(parallel=True, cache=True)
+def _scan_dense(x, box, rc, nc, cells, order, cstart, count, start, out_j, fill):
+    n = x.shape[0]
+    rc2 = rc * rc
+    for i in prange(n):
+        c = 0
+        base = start[i] if fill else 0
+        for oz in range(-1, 2):
+            cz = (cells[i, 2] + oz) % nc[2]
+            for oy in range(-1, 2):
+                cy = (cells[i, 1] + oy) % nc[1]
+                for ox in range(-1, 2):
+                    cx = (cells[i, 0] + ox) % nc[0]
+                    key = cx + nc[0] * (cy + nc[1] * cz)
+                    for s in range(cstart[key], cstart[key + 1]):
+                        j = order[s]
+                        if j <= i:
+                            continue
+                        r2 = 0.0
+                        for a in range(3):
+                            d = x[i, a] - x[j, a]
+                            d -= box[a] * np.floor(d * box[3 + a] + 0.5)
+                            r2 += d * d
+                        if r2 < rc2:
+                            if fill:
+                                out_j[base + c] = j
+                            c += 1
+        if fill:
+            for a in range(base + 1, base + c):
+                v = out_j[a]
+                b = a - 1
+                while b >= base and out_j[b] > v:
+                    out_j[b + 1] = out_j[b]
+                    b -= 1
+                out_j[b + 1] = v
+        else:
+            count[i] = c
+
+
+@njit(cache=True)
+def build_pairs_dense(x, box, rc):
+    """Same list as neighbor.build_pairs for a periodic box with >= 3 cells per edge (dense cell table)."""
+    n = x.shape[0]
+    nc, cells, order, cstart = _dense_cells(x, box, rc)
+    count = np.zeros(n, dtype=np.int64)
+    start = np.zeros(n + 1, dtype=np.int64)
+    dummy = np.empty(0, dtype=np.int32)
+    _scan_dense(x, box, rc, nc, cells, order, cstart, count, start, dummy, False)
+    for i in range(n):
+        start[i + 1] = start[i] + count[i]
+    pj = np.empty(start[n], dtype=np.int32)
+    _scan_dense(x, box, rc, nc, cells, order, cstart, count, start, pj, True)
+    pi = np.empty(start[n], dtype=np.int32)
+    for i in range(n):
+        for k in range(start[i], start[i + 1]):
+            pi[k] = i
+    return pi, pj, start
+
+
+def neighbour_whatif(s, *, log=print, reps=7):
+    """Engine build_pairs vs the dense-cell-table variant on the state of ``s`` (same thread count)."""
+    from granular_fw.engine import neighbor
+
+    a = neighbor.build_pairs(s.x, s.box, s.rc)
+    b = build_pairs_dense(s.x, s.box, s.rc)
+    same = all(np.array_equal(u, w) for u, w in zip(a, b))
+    t_engine = _timeit(lambda: neighbor.build_pairs(s.x, s.box, s.rc), reps)
+    t_dense = _timeit(lambda: build_pairs_dense(s.x, s.box, s.rc), reps)
+    n = s.n
+    out = dict(engine_build_pairs=t_engine / n * 1e9, dense_build_pairs=t_dense / n * 1e9, identical_lists=same)
+    log(f"  neighbour search what-if: build_pairs {t_engine * 1e3:.1f} ms, dense cell table {t_dense * 1e3:.1f} ms "
+        f"(identical list: {same})")
+    return out
+
+
+# ------------------------------------------------------------------------------------------------
+# sub-kernel micro-benchmarks (the pieces of the JKR-DT pair kernel on the contacts of a real state)
+# ------------------------------------------------------------------------------------------------
+def subkernel_costs(s, *, reps=200, log=print):
+    """ns per contact of each JKR-DT sub-kernel, called in a tight loop over the touching contacts of
+    ``s`` (1 thread, CPU time, minimum of 5). Inputs: the stored history, the current geometry and
+    rotation vectors of the next step, so the root solve and the yields see the changes of one step."""
+    from granular_fw.contact import jkr_dt
+    from granular_fw.contact._vec import rotate
+
+    m = s.model
+    p = s._params
+    sel = np.flatnonzero(s.touching != 0)
+    pi, pj = s.pi[sel].copy(), s.pj[sel].copy()
+    hist = s.hist[sel].copy()  # history as stored at the end of a step ...
+    s.run(1)                   # ... and the geometry / rotations one step later, as the next pair pass sees them
+    d = s.separations(np.stack([pi, pj], 1))
+    thi, thj = s.rot[pi].copy(), s.rot[pj].copy()
+    jkr_root, normal_force = m.jkr_root, m.normal_force
+    sliding_yield, sliding_force = m.sliding_yield, m.sliding_force
+    rolling_yield, rolling_torque = m.rolling_yield, m.rolling_torque
+    early = _jkr_root_early_exit
+
+    @njit
+    def k_geom(reps, p, d, hist, thi, thj):
+        acc = 0.0
+        for r in range(reps):
+            for q in range(d.shape[0]):
+                d2 = d[q, 0] ** 2 + d[q, 1] ** 2 + d[q, 2] ** 2
+                dd = math.sqrt(d2)
+                acc += (2.0 * p.r0 - dd) + d[q, 0] / dd + d[q, 1] / dd + d[q, 2] / dd
+        return acc
+
+    @njit
+    def k_root(reps, p, d, hist, thi, thj):
+        acc = 0.0
+        for r in range(reps):
+            for q in range(d.shape[0]):
+                dd = math.sqrt(d[q, 0] ** 2 + d[q, 1] ** 2 + d[q, 2] ** 2)
+                x = jkr_root(p, 2.0 * p.r0 - dd, hist[q, 8])
+                acc += normal_force(p, x)
+        return acc
+
+    @njit
+    def k_root_early(reps, p, d, hist, thi, thj):
+        acc = 0.0
+        for r in range(reps):
+            for q in range(d.shape[0]):
+                dd = math.sqrt(d[q, 0] ** 2 + d[q, 1] ** 2 + d[q, 2] ** 2)
+                x = early(p, 2.0 * p.r0 - dd, hist[q, 8])
+                acc += normal_force(p, x)
+        return acc
+
+    @njit
+    def k_rotate(reps, p, d, hist, thi, thj):
+        acc = 0.0
+        for r in range(reps):
+            for q in range(d.shape[0]):
+                ni = rotate((hist[q, 0], hist[q, 1], hist[q, 2]), (thi[q, 0], thi[q, 1], thi[q, 2]))
+                nj = rotate((hist[q, 3], hist[q, 4], hist[q, 5]), (thj[q, 0], thj[q, 1], thj[q, 2]))
+                acc += ni[0] + nj[1]
+        return acc
+
+    @njit
+    def k_sliding(reps, p, d, hist, thi, thj):
+        acc = 0.0
+        for r in range(reps):
+            for q in range(d.shape[0]):
+                dd = math.sqrt(d[q, 0] ** 2 + d[q, 1] ** 2 + d[q, 2] ** 2)
+                n = (d[q, 0] / dd, d[q, 1] / dd, d[q, 2] / dd)
+                ni = (hist[q, 0], hist[q, 1], hist[q, 2])
+                nj = (hist[q, 3], hist[q, 4], hist[q, 5])
+                mi, mj, fired = sliding_yield(p, ni, nj, n)
+                f, ti, tj = sliding_force(p, mi, mj, n, dd)
+                acc += f[0] + ti[1] + tj[2]
+        return acc
+
+    @njit
+    def k_rolling(reps, p, d, hist, thi, thj):
+        acc = 0.0
+        for r in range(reps):
+            for q in range(d.shape[0]):
+                ni = (hist[q, 0], hist[q, 1], hist[q, 2])
+                nj = (hist[q, 3], hist[q, 4], hist[q, 5])
+                mi, mj, fired = rolling_yield(p, ni, nj)
+                t = rolling_torque(p, mi, mj)
+                acc += t[0] + t[1] + t[2]
+        return acc
+
+    kernels = {"geometry (sqrt, normal)": k_geom, "jkr_root + normal_force (engine rule)": k_root,
+               "jkr_root + normal_force (stop at |step| <= 1e-8 x)": k_root_early,
+               "rotate both pointers": k_rotate, "sliding_yield + sliding_force": k_sliding,
+               "rolling_yield + rolling_torque": k_rolling}
+    numba.set_num_threads(1)
+    _use_cpu_clock(1)
+    for k in kernels.values():
+        k(1, p, d, hist, thi, thj)
+    res = {name: [] for name in kernels}
+    for _ in range(5):
+        for name, k in kernels.items():
+            t0 = _clock()
+            k(reps, p, d, hist, thi, thj)
+            res[name].append(_clock() - t0)
+    out = {name: min(v) / (reps * len(sel)) * 1e9 for name, v in res.items()}
+    for name, v in out.items():
+        log(f"  sub-kernel {name}: {v:.1f} ns per contact")
+    return out
+
+
+def scaling_check(sizes=(1024, 65536), *, steps=1000, warmup=20, log=print):
+    """Cost per particle-step at the smallest and largest size, generation order and cell-sorted, one
+    process, 1 thread, CPU time, interleaved in 100-step blocks (the 1.3x target of issue 2)."""
+    _use_cpu_clock(1)
+    sims = {}
+    for n in sizes:
+        agg = relaxed_aggregate(n)
+        L, r0 = float(agg["L"]), float(agg["r0"])
+        sims[f"N={n} generation order"] = make_sim(agg, threads=1)
+        sims[f"N={n} cell-sorted"] = make_sim(agg, threads=1, order=spatial_order(agg["x"], L, 2.2 * r0))
+    for sim in sims.values():
+        sim.run(warmup)
+    rows = interleaved(sims, steps=steps, block=100, clock="cpu")
+    for k, v in rows.items():
+        log(f"  {k}: {v['ns']:.1f} ns per particle-step (cpu; best 100-step block {v['best_block']:.1f}), "
+            f"{v['rebuilds']} rebuilds")
+    lo, hi = min(sizes), max(sizes)
+    for label in ("generation order", "cell-sorted"):
+        r = rows[f"N={hi} {label}"]["ns"] / rows[f"N={lo} {label}"]["ns"]
+        rows[f"ratio {label}"] = r
+        log(f"  ratio N={hi} / N={lo}, {label}: {r:.2f} (target <= 1.3)")
+    return rows
+
+
+# ------------------------------------------------------------------------------------------------
 # accuracy vs cost
 # ------------------------------------------------------------------------------------------------
-def accuracy_vs_cost(agg, *, fractions=(0.05, 0.1, 0.2, 0.4), t_total_tc=500.0, threads=1, log=print):
+def accuracy_vs_cost(agg, *, fractions=(0.05, 0.1, 0.2, 0.4), t_total_tc=1000.0, threads=1, log=print):
     """Ledger closure error and wall time vs dt (fractions of t_c) over the same physical time."""
     model = make_model()
     tc = model.constants.collision_time
@@ -862,6 +1141,7 @@ def accuracy_vs_cost(agg, *, fractions=(0.05, 0.1, 0.2, 0.4), t_total_tc=500.0, 
         s = make_sim(agg, threads=threads, dt=dt, every=every)
         s.run(every)  # compile (first fraction) and prime
         t0 = time.perf_counter()
+        c0 = time.process_time()
         ok = True
         try:
             s.run(steps - every)
@@ -869,16 +1149,23 @@ def accuracy_vs_cost(agg, *, fractions=(0.05, 0.1, 0.2, 0.4), t_total_tc=500.0, 
             ok = False
             log(f"  dt = {fr} t_c: {e}")
         wall = time.perf_counter() - t0
+        cpu = time.process_time() - c0
         led = s.observers[0]
         a = led.as_arrays()
         tot = a["total"]
         ek0 = a["kinetic_translational"][0] + a["kinetic_rotational"][0]
-        row = dict(dt_over_tc=fr, dt=dt, steps=steps, wall=wall, ns_per_particle_step=wall / (n * (steps - every)) * 1e9,
+        row = dict(dt_over_tc=fr, dt=dt, steps=steps, wall=wall, cpu=cpu,
+                   ns_per_particle_step=wall / (n * (steps - every)) * 1e9,
+                   kinetic_end=float(a["kinetic_translational"][-1] + a["kinetic_rotational"][-1]),
+                   dissipated_end=float(sum(a[k][-1] for k in a if k.startswith("dissipated_"))),
+                   rebuilds=int(s.counters[1]),
+                   channels_end={k: float(v[-1]) for k, v in a.items() if k not in ("step", "time")},
                    closure_error=led.closure_error(), drift_over_initial_kinetic=float(np.max(np.abs(tot - tot[0])) / ek0),
                    finite=ok, contacts_end=int(np.count_nonzero(s.touching)))
         rows.append(row)
-        log(f"  dt = {fr:.2f} t_c: {steps} steps, wall {wall:.2f} s, closure error {row['closure_error']:.2e}, "
-            f"|dE|/K0 {row['drift_over_initial_kinetic']:.2e}")
+        log(f"  dt = {fr:.2f} t_c: {steps} steps, wall {wall:.2f} s (cpu {cpu:.2f} s), closure error "
+            f"{row['closure_error']:.2e}, |dE|/K0 {row['drift_over_initial_kinetic']:.2e}, K_end {row['kinetic_end']:.3e} J, "
+            f"dissipated {row['dissipated_end']:.3e} J, {row['contacts_end']} contacts")
     return rows
 
 
@@ -1016,16 +1303,24 @@ def main(argv=None):
                     help="profile the step at these sizes (default 16384) instead of the table")
     ap.add_argument("--no-scans", action="store_true", help="profile without the effects / ordering scans")
     ap.add_argument("--accuracy", action="store_true", help="ledger closure and wall time vs dt at N=1024")
-    ap.add_argument("--accuracy-time", type=float, default=500.0, help="physical time of each accuracy run [t_c]")
+    ap.add_argument("--scaling", action="store_true",
+                    help="N=65536 vs N=1024 cost, generation order vs cell-sorted (1 thread, CPU time, interleaved)")
+    ap.add_argument("--accuracy-time", type=float, default=1000.0, help="physical time of each accuracy run [t_c]")
     ap.add_argument("--no-workaround", action="store_true", help="run the engine without the numba #9769 workaround")
+    ap.add_argument("--omp-wait", choices=["default", "passive", "active"], default="default",
+                    help="set OMP_WAIT_POLICY before numba starts its OpenMP threads (passive: no spinning "
+                         "at barriers; much faster with 2 threads on a shared machine)")
     ap.add_argument("--out", default=None, help="JSON path (default benchmarks/results/<date>.json)")
     ap.add_argument("--no-json", action="store_true")
     args = ap.parse_args(argv)
     if args.quick:
         args.sizes = [1024, 4096]
         args.steps = min(args.steps, 300)
+    if args.omp_wait != "default":
+        os.environ["OMP_WAIT_POLICY"] = args.omp_wait.upper()  # read when the OpenMP runtime starts
     apply_workaround(not args.no_workaround)
     info = machine_info()
+    info["OMP_WAIT_POLICY"] = os.environ.get("OMP_WAIT_POLICY")
     print(f"# granular_fw engine benchmark  ({info.get('cpu')}, {info['cores']} cores, numba {info['numba']}, "
           f"threading layer {info['threading_layer']}, load average {info['loadavg'][0]:.2f})")
     if WORKAROUND["applied"]:
@@ -1038,7 +1333,11 @@ def main(argv=None):
                   settings=dict(steps=args.steps, warmup=args.warmup, threads=args.threads, ranks=args.ranks,
                                 v_thermal=V_THERMAL, boundary_speed=BOUNDARY_SPEED, obs_every=OBS_EVERY,
                                 dt=model.default_dt(), newton=args.newton))
-    if args.accuracy:
+    if args.scaling:
+        print("# scaling: smallest vs largest size, 1 thread, CPU time, interleaved")
+        record["scaling"] = scaling_check((min(args.sizes), max(args.sizes)), steps=min(args.steps, 1000),
+                                          warmup=args.warmup)
+    elif args.accuracy:
         agg = relaxed_aggregate(1024)
         print("# accuracy vs cost, N = 1024, 1 thread, same physical time for every dt")
         record["accuracy"] = accuracy_vs_cost(agg, t_total_tc=args.accuracy_time)
@@ -1103,7 +1402,8 @@ def main(argv=None):
     if not args.no_json:
         os.makedirs(RESULTS_DIR, exist_ok=True)
         stamp = datetime.datetime.now().strftime("%Y-%m-%dT%H%M%S")
-        kind = "accuracy" if args.accuracy else "profile" if args.profile is not None else "quick" if args.quick else "bench"
+        kind = ("scaling" if args.scaling else "accuracy" if args.accuracy else "profile" if args.profile is not None
+                else "quick" if args.quick else "bench")
         path = args.out or os.path.join(RESULTS_DIR, f"{stamp}_{kind}.json")
         with open(path, "w") as fh:
             json.dump(_clean(record), fh, indent=1)
