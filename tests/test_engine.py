@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from numba.core.errors import TypingError
 
 import granular_fw as gf
 from granular_fw.contact.jkr_dt import JKRDominikTielens
@@ -61,14 +60,35 @@ class BrokenRolling(JKRDominikTielens):
     rolling_energy = rolling_torque
 
 
+DISABLED_CHECK = """
+import sys
+sys.path.insert(0, "tests")
+import numpy as np
+from numba.core.errors import TypingError
+from test_engine import MODEL, BrokenRolling, scene, state
+eff = ("normal", "damping", "sliding")
+broken = BrokenRolling(material="ice")
+a = scene(model=broken, effects=eff).run(300)  # compiles: rolling and twisting code is absent
+b = scene(model=MODEL, effects=eff).run(300)
+assert np.array_equal(state(a), state(b))
+try:
+    scene(model=broken).run(1)
+except TypingError:
+    sys.exit(7)
+sys.exit(1)
+"""
+
+
 def test_disabled_effects_are_not_compiled():
-    eff = ("normal", "damping", "sliding")
-    broken = BrokenRolling(material="ice")
-    a = scene(model=broken, effects=eff).run(300)  # compiles: rolling and twisting code is absent
-    b = scene(model=MODEL, effects=eff).run(300)
-    assert np.array_equal(state(a), state(b))
-    with pytest.raises(TypingError):
-        scene(model=broken).run(1)
+    """An untypable rolling law compiles and runs when rolling is off (bitwise equal to jkr_dt with the
+    same effects) and fails to type when rolling is on. Runs in a child process: a failed numba compile
+    can leave LLVM state behind that aborts later compiles in the same process."""
+    import subprocess
+    import sys
+
+    root = __file__.rsplit("/tests/", 1)[0]
+    proc = subprocess.run([sys.executable, "-c", DISABLED_CHECK], cwd=root, capture_output=True, text=True)
+    assert proc.returncode == 7, proc.stderr[-2000:]
     # the normal forces alone do not depend on which tangential effects are compiled in
     s1 = scene(effects=("normal",))
     s2 = scene(effects=("normal", "rolling", "twisting"))
@@ -119,14 +139,3 @@ def test_blow_up_is_reported_not_silent():
     sim.v[3, 0] = np.inf  # what an unstable step produces
     with pytest.raises(FloatingPointError, match="non-finite"):
         sim.run(10)
-
-
-def test_virial_observer_periodic(tmp_path):
-    L = 12 * R0
-    x = np.array([[0.0, 0, 0], [2 * R0 - MODEL.constants.delta0, 0, 0]])
-    vs = VirialStress(every=10)
-    sim = gf.Simulation(x, model=MODEL, boundary=gf.Periodic((L, L, L)), contacts=[(0, 1)], observers=[vs])
-    sim.run(100)
-    p = sim.pressure_tensor()
-    assert p.shape == (3, 3) and np.all(np.isfinite(p))
-    assert len(vs.records["tensile_stress"]) == 10

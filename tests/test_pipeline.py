@@ -226,3 +226,15 @@ def test_config_errors(tmp_path):
     good.write_text('n = 256\nphi_init = 0.3\nmaterial = "silicate"\nradius = 6e-7\n')
     cfg = TensileConfig.from_toml(good)
     assert cfg.n == 256 and cfg.model().constants.r0 == 6e-7
+
+
+def test_virial_observer_periodic(tmp_path):
+    R0 = MODEL.radius
+    L = 12 * R0
+    x = np.array([[0.0, 0, 0], [2 * R0 - MODEL.constants.delta0, 0, 0]])
+    vs = VirialStress(every=10)
+    sim = gf.Simulation(x, model=MODEL, boundary=gf.Periodic((L, L, L)), contacts=[(0, 1)], observers=[vs])
+    sim.run(100)
+    p = sim.pressure_tensor()
+    assert p.shape == (3, 3) and np.all(np.isfinite(p))
+    assert len(vs.records["tensile_stress"]) == 10

@@ -48,6 +48,19 @@ def _nonneg(instance, attribute, value):
         raise ValueError(f"{attribute.name} must be finite and >= 0, got {value!r}")
 
 
+_BUILD_COUNT = [0]
+
+
+def _unique_njit(fn, cls, effects, ledger):
+    """njit a built closure under a name unique to its class, effects and flags: numba/LLVM aborted
+    when many same-named closures were compiled into one process (seen with > 12 scene variants)."""
+    _BUILD_COUNT[0] += 1
+    tag = "_".join(sorted(effects)) + ("_ledger" if ledger else "")
+    fn.__name__ = f"{fn.__name__}_{cls.__name__}_{tag}_{_BUILD_COUNT[0]}"
+    fn.__qualname__ = fn.__name__
+    return njit(fn)
+
+
 # ---------------------------------------------------------------- sub-kernels
 @njit
 def jkr_root(p, delta, x):
@@ -274,7 +287,6 @@ class JKRDominikTielens(ContactModel):
         rolling_torque = cls.rolling_torque
         twisting_yield = cls.twisting_yield
 
-        @njit
         def springs(p, ni, nj, n):
             e = 0.0
             if SLIDING:
@@ -283,7 +295,8 @@ class JKRDominikTielens(ContactModel):
                 e += rolling_energy(p, ni, nj)
             return e
 
-        @njit
+        springs = _unique_njit(springs, cls, effects, LEDGER)
+
         def pair(p, k, touching, hist, dx, dy, dz, dvx, dvy, dvz,
                  thix, thiy, thiz, thjx, thjy, thjz, dt, fc, ti, tj, diss, row):
             d2 = dx * dx + dy * dy + dz * dz
@@ -402,7 +415,7 @@ class JKRDominikTielens(ContactModel):
                 tj[k, a] = tqj[a]
             return 1
 
-        return pair
+        return _unique_njit(pair, cls, effects, LEDGER)
 
     def build_energy_kernel(self, effects):
         effects = self.check_effects(effects)
@@ -414,7 +427,6 @@ class JKRDominikTielens(ContactModel):
         sliding_energy = cls.sliding_energy
         rolling_energy = cls.rolling_energy
 
-        @njit
         def energy(p, k, hist, dx, dy, dz, out):
             d = math.sqrt(dx * dx + dy * dy + dz * dz)
             n = (dx / d, dy / d, dz / d)
@@ -428,7 +440,7 @@ class JKRDominikTielens(ContactModel):
             if TWISTING:
                 out[3] += 0.5 * p.k_t * hist[k, H_PHI] ** 2
 
-        return energy
+        return _unique_njit(energy, cls, effects, True)
 
     # ---------------------------------------------------------------- convenience (Python level)
     def overlap_from_root(self, x):

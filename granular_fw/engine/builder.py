@@ -35,6 +35,37 @@ A_VIR, A_KIN, A_COUNT, A_VIR_LAST, A_KIN_LAST = 0, 9, 18, 19, 28
 ACCUM_SIZE = 37
 
 
+@njit
+def rebuild(x, box, rc, pi, pj, pstart, touching, hist, fc, ti, tj):
+    """New sorted pair list with contact flags, history and last force rows carried over (one
+    compiled function for every scene: its parallel parts live in neighbor.py)."""
+    npi, npj, nstart = build_pairs(x, box, rc)
+    m = npi.shape[0]
+    ntouch = np.zeros(m, dtype=np.int8)
+    nhist = np.zeros((m, hist.shape[1]))
+    old_rows = np.empty((pi.shape[0], 9))
+    for q in range(pi.shape[0]):
+        for a in range(3):
+            old_rows[q, a] = fc[q, a]
+            old_rows[q, 3 + a] = ti[q, a]
+            old_rows[q, 6 + a] = tj[q, a]
+    rows = np.zeros((m, 9))
+    transfer(npi, npj, pj, pstart, touching, hist, ntouch, nhist, old_rows, rows)
+    inc_start, inc = incidence(npi, npj, x.shape[0])
+    nfc = np.empty((m, 3))
+    nti = np.empty((m, 3))
+    ntj = np.empty((m, 3))
+    for q in range(m):
+        for a in range(3):
+            nfc[q, a] = rows[q, a]
+            nti[q, a] = rows[q, 3 + a]
+            ntj[q, a] = rows[q, 6 + a]
+    return npi, npj, nstart, ntouch, nhist, nfc, nti, ntj, inc_start, inc
+
+
+_BUILDS = [0]
+
+
 @functools.cache
 def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, virial, ledger, uses_velocity,
                   parallel=True):
@@ -46,32 +77,6 @@ def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, viri
     # small scenes run serial: a parallel region costs ~10 us to launch, more than their whole step
     PAR = bool(parallel)
 
-    @njit(parallel=PAR)
-    def rebuild(x, box, rc, pi, pj, pstart, touching, hist, fc, ti, tj):
-        npi, npj, nstart = build_pairs(x, box, rc)
-        m = npi.shape[0]
-        ntouch = np.zeros(m, dtype=np.int8)
-        nhist = np.zeros((m, hist.shape[1]))
-        old_rows = np.empty((pi.shape[0], 9))
-        for q in range(pi.shape[0]):
-            for a in range(3):
-                old_rows[q, a] = fc[q, a]
-                old_rows[q, 3 + a] = ti[q, a]
-                old_rows[q, 6 + a] = tj[q, a]
-        rows = np.zeros((m, 9))
-        transfer(npi, npj, pj, pstart, touching, hist, ntouch, nhist, old_rows, rows)
-        inc_start, inc = incidence(npi, npj, x.shape[0])
-        nfc = np.empty((m, 3))
-        nti = np.empty((m, 3))
-        ntj = np.empty((m, 3))
-        for q in range(m):
-            for a in range(3):
-                nfc[q, a] = rows[q, a]
-                nti[q, a] = rows[q, 3 + a]
-                ntj[q, a] = rows[q, 6 + a]
-        return npi, npj, nstart, ntouch, nhist, nfc, nti, ntj, inc_start, inc
-
-    @njit(parallel=PAR)
     def advance(nsteps, phase, dt, p, x, v, w, f, tau, rot, disp, inv_m, inv_I, mass, box, box_ref,
                 skin, pi, pj, touching, hist, fc, ti, tj, inc_start, inc,
                 diss_total, work, accum, counters):
@@ -293,7 +298,9 @@ def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, viri
                 break
         return done, False
 
-    return advance, rebuild
+    _BUILDS[0] += 1
+    advance.__name__ = advance.__qualname__ = f"advance_{_BUILDS[0]}_{'v' if VIRIAL else ''}{'l' if LEDGER else ''}{'p' if PAR else 's'}"
+    return njit(parallel=PAR)(advance), rebuild
 
 
 @functools.cache

@@ -23,7 +23,7 @@ def minimum_image(d, L, invL):
     return d - m * L, m
 
 
-@njit(cache=True)
+@njit
 def _cell_grid(x, box, rc):
     n = x.shape[0]
     origin = np.empty(3)
@@ -97,7 +97,7 @@ def _offsets(nc, periodic):
     return -1, 1
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True)
 def _scan(x, box, rc, ncell, cells, order, ukeys, ustart, dense, count, start, out_j, fill):
     n = x.shape[0]
     rc2 = rc * rc
@@ -160,7 +160,7 @@ def _scan(x, box, rc, ncell, cells, order, ukeys, ustart, dense, count, start, o
             count[i] = c
 
 
-@njit(cache=True)
+@njit
 def build_pairs(x, box, rc):
     """All pairs i < j with minimum-image distance < rc, sorted by (i, j).
 
@@ -187,7 +187,7 @@ def build_pairs(x, box, rc):
     return pi, pj, start
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True)
 def transfer(pi, pj, old_pj, old_start, old_touching, old_hist, touching, hist, old_rows, rows):
     """Copy contact flags, history rows and the last per-pair force/torque rows (stacked in
     ``old_rows``, shape (P, 9)) from the old sorted pair list to the new one."""
@@ -207,7 +207,7 @@ def transfer(pi, pj, old_pj, old_start, old_touching, old_hist, touching, hist, 
                 break
 
 
-@njit(cache=True)
+@njit
 def incidence(pi, pj, n):
     """CSR incidence list: for particle a, inc[inc_start[a]:inc_start[a+1]] = 2k + side.
 
@@ -229,7 +229,7 @@ def incidence(pi, pj, n):
     return count, inc
 
 
-@njit(cache=True)
+@njit
 def lost_contacts(old_pi, old_pj, old_touching, pi, pj, start):
     """Number of touching old pairs missing from the new list (must be 0: history is never lost)."""
     lost = 0
