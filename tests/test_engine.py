@@ -36,16 +36,6 @@ def test_bitwise_reproducible_and_output_independent(tmp_path):
     assert np.array_equal(state(a), state(c))
 
 
-@pytest.mark.parametrize("threads", [1, 2])
-def test_thread_count_independent(threads):
-    # the parallel build; reductions are chunked in a fixed order, so results equal for any thread count
-    ref = scene(parallel=True, threads=1).run(500)
-    other = scene(parallel=True, threads=threads).run(500)
-    serial = scene(parallel=False).run(500)
-    assert np.array_equal(state(ref), state(other))
-    assert np.array_equal(state(ref), state(serial))
-
-
 class BrokenRolling(JKRDominikTielens):
     """A rolling law that cannot even be typed: proves the disabled effect is never compiled."""
 

@@ -16,11 +16,12 @@ from __future__ import annotations
 
 import functools
 import math
+import types
 
 import numpy as np
 from numba import njit, prange
 
-from .neighbor import build_pairs, incidence, minimum_image, transfer
+from .neighbor import incidence, make_neighbor, minimum_image
 
 CHUNK = 512  # pairs or particles per reduction chunk (fixed: results do not depend on threads)
 
@@ -35,8 +36,7 @@ A_VIR, A_KIN, A_COUNT, A_VIR_LAST, A_KIN_LAST = 0, 9, 18, 19, 28
 ACCUM_SIZE = 37
 
 
-@njit
-def rebuild(x, box, rc, pi, pj, pstart, touching, hist, fc, ti, tj):
+def _rebuild_impl(x, box, rc, pi, pj, pstart, touching, hist, fc, ti, tj):
     """New sorted pair list with contact flags, history and last force rows carried over (one
     compiled function for every scene: its parallel parts live in neighbor.py)."""
     npi, npj, nstart = build_pairs(x, box, rc)
@@ -61,6 +61,17 @@ def rebuild(x, box, rc, pi, pj, pstart, touching, hist, fc, ti, tj):
             nti[q, a] = rows[q, 3 + a]
             ntj[q, a] = rows[q, 6 + a]
     return npi, npj, nstart, ntouch, nhist, nfc, nti, ntj, inc_start, inc
+
+
+@functools.cache
+def make_rebuild(parallel):
+    """The rebuild for a threaded or a serial scene."""
+    bp, tr = make_neighbor(bool(parallel))
+    glb = dict(_rebuild_impl.__globals__)
+    glb["build_pairs"] = bp
+    glb["transfer"] = tr
+    fn = types.FunctionType(_rebuild_impl.__code__, glb, "rebuild_" + ("par" if parallel else "ser"))
+    return njit(fn)
 
 
 _BUILDS = [0]
@@ -300,7 +311,7 @@ def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, viri
 
     _BUILDS[0] += 1
     advance.__name__ = advance.__qualname__ = f"advance_{_BUILDS[0]}_{'v' if VIRIAL else ''}{'l' if LEDGER else ''}{'p' if PAR else 's'}"
-    return njit(parallel=PAR)(advance), rebuild
+    return njit(parallel=PAR)(advance), make_rebuild(PAR)
 
 
 @functools.cache

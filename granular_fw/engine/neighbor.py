@@ -10,6 +10,9 @@ Box layout (float64 array, shared with the boundaries): ``box[0:3]`` edge length
 1/L (0 for an open axis, whose L is a huge finite number), ``box[6:9]`` dL/dt used by this step.
 """
 
+import functools
+import types
+
 import numpy as np
 from numba import njit, prange
 
@@ -97,8 +100,7 @@ def _offsets(nc, periodic):
     return -1, 1
 
 
-@njit(parallel=True)
-def _scan(x, box, rc, ncell, cells, order, ukeys, ustart, dense, count, start, out_j, fill):
+def _scan_impl(x, box, rc, ncell, cells, order, ukeys, ustart, dense, count, start, out_j, fill):
     n = x.shape[0]
     rc2 = rc * rc
     lo0, hi0 = _offsets(ncell[0], box[3] > 0.0)
@@ -160,8 +162,7 @@ def _scan(x, box, rc, ncell, cells, order, ukeys, ustart, dense, count, start, o
             count[i] = c
 
 
-@njit
-def build_pairs(x, box, rc):
+def _build_pairs_impl(x, box, rc):
     """All pairs i < j with minimum-image distance < rc, sorted by (i, j).
 
     Returns (pi, pj, start) with start[i]:start[i+1] the rows whose first index is i.
@@ -187,8 +188,7 @@ def build_pairs(x, box, rc):
     return pi, pj, start
 
 
-@njit(parallel=True)
-def transfer(pi, pj, old_pj, old_start, old_touching, old_hist, touching, hist, old_rows, rows):
+def _transfer_impl(pi, pj, old_pj, old_start, old_touching, old_hist, touching, hist, old_rows, rows):
     """Copy contact flags, history rows and the last per-pair force/torque rows (stacked in
     ``old_rows``, shape (P, 9)) from the old sorted pair list to the new one."""
     for k in prange(pi.shape[0]):
@@ -205,6 +205,17 @@ def transfer(pi, pj, old_pj, old_start, old_touching, old_hist, touching, hist, 
                 break
             if old_pj[q] > j:
                 break
+
+
+@functools.cache
+def make_neighbor(parallel):
+    """(build_pairs, transfer) compiled threaded or serial: serial scenes never start the OpenMP
+    runtime (mixing it into many small compiled scenes corrupted the heap in one process)."""
+    scan = njit(parallel=bool(parallel))(_scan_impl)
+    glb = dict(_build_pairs_impl.__globals__)
+    glb["_scan"] = scan
+    bp = types.FunctionType(_build_pairs_impl.__code__, glb, "build_pairs_" + ("par" if parallel else "ser"))
+    return njit(bp), njit(parallel=bool(parallel))(_transfer_impl)
 
 
 @njit
@@ -245,3 +256,6 @@ def lost_contacts(old_pi, old_pj, old_touching, pi, pj, start):
         if not found:
             lost += 1
     return lost
+
+
+build_pairs, transfer = make_neighbor(True)
