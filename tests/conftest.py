@@ -45,19 +45,5 @@ def ice():
     return gf.JKRDominikTielens(material="ice")
 
 
-_EXIT = {"status": 0}
-
-
-def pytest_sessionfinish(session, exitstatus):
-    _EXIT["status"] = int(exitstatus)
-
-
-def pytest_unconfigure(config):
-    # Skip interpreter teardown: LLVM (llvmlite 0.50) can trip an assertion in StringMap::RemoveKey
-    # while numba frees many compiled scene variants at exit, after every test has already reported.
-    # Known issue, see docs/performance.md; a crash during the tests themselves still fails the run.
-    import sys
-
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(_EXIT["status"])
+# skip LLVM teardown at exit (see granular_fw.testing.exit_hooks)
+from granular_fw.testing.exit_hooks import pytest_sessionfinish, pytest_unconfigure  # noqa: E402,F401
