@@ -78,7 +78,7 @@ def jkr_root(p, delta, x):
         gp = 12.0 * x2 * x - 2.0
         step = g / gp
         x -= step
-        if abs(step) <= 1e-15 * x:
+        if abs(step) <= 1e-9 * x:  # quadratic convergence: the error left is ~2 step^2 ~ 1e-18
             break
     return max(x, X_BREAK)
 
