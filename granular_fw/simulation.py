@@ -24,7 +24,6 @@ from . import registry
 from .boundary.base import Boundary
 from .contact.base import ContactModel
 from .engine import builder
-from .engine.neighbor import OPEN_LENGTH, minimum_image
 from .integrate.base import Integrator
 from .observe.base import Observer
 
@@ -413,4 +412,4 @@ _PAIR_CACHE: dict = {}
 _ENERGY_CACHE: dict = {}
 _ENERGY_KERNELS: dict = {}
 
-__all__ = ["Simulation", "minimum_image", "OPEN_LENGTH"]
+__all__ = ["Simulation"]

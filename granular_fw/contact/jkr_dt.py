@@ -441,19 +441,3 @@ class JKRDominikTielens(ContactModel):
                 out[3] += 0.5 * p.k_t * hist[k, H_PHI] ** 2
 
         return _unique_njit(energy, cls, effects, True)
-
-    # ---------------------------------------------------------------- convenience (Python level)
-    def overlap_from_root(self, x):
-        c = self.constants
-        return c.delta0 * (3.0 * x**4 - 2.0 * x)
-
-
-
-def jkr_force_of_overlap(model: JKRDominikTielens, delta):
-    """F_N(delta) on the stable branch (vectorised helper for tests and plots)."""
-    p = model.params()
-    delta = np.atleast_1d(np.asarray(delta, dtype=float))
-    out = np.empty_like(delta)
-    for i, dl in enumerate(delta):
-        out[i] = model.normal_force(p, model.jkr_root(p, dl, 1.0))
-    return out

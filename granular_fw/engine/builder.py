@@ -26,7 +26,7 @@ from .neighbor import incidence, make_neighbor, minimum_image
 CHUNK = 512  # pairs or particles per reduction chunk (fixed: results do not depend on threads)
 
 # counters layout (int64)
-C_STEP, C_REBUILDS, C_LOST = 0, 1, 2
+C_STEP, C_REBUILDS = 0, 1
 # work layout (float64)
 W_BOUNDARY, W_SX, W_SY, W_SZ, W_DL, W_EKJ = 0, 1, 2, 3, 4, 7
 WORK_SIZE = 8

@@ -240,22 +240,4 @@ def incidence(pi, pj, n):
     return count, inc
 
 
-@njit
-def lost_contacts(old_pi, old_pj, old_touching, pi, pj, start):
-    """Number of touching old pairs missing from the new list (must be 0: history is never lost)."""
-    lost = 0
-    for q in range(old_pi.shape[0]):
-        if old_touching[q] == 0:
-            continue
-        i = old_pi[q]
-        found = False
-        for k in range(start[i], start[i + 1]):
-            if pj[k] == old_pj[q]:
-                found = True
-                break
-        if not found:
-            lost += 1
-    return lost
-
-
 build_pairs, transfer = make_neighbor(True)
