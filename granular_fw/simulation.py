@@ -329,8 +329,9 @@ class Simulation:
     _STATE = ("x", "v", "w", "f", "tau", "rot", "disp", "box", "box_ref", "counters", "pi", "pj", "pstart",
               "touching", "hist", "fc", "ti", "tj", "inc_start", "inc", "diss_total", "work", "accum")
 
-    def checkpoint(self, path, extra: dict | None = None) -> None:
-        """Write the full state (contact history included) atomically: temp file, fsync, rename."""
+    def checkpoint(self, path, extra: dict | None = None, observers: bool = True) -> None:
+        """Write the full state (contact history included) atomically: temp file, fsync, rename.
+        ``observers=False`` leaves out the observers' records (a reusable initial state)."""
         import h5py
 
         self.prime()
@@ -346,7 +347,7 @@ class Simulation:
                 h.attrs["model"] = self.model.describe()
                 for name in self._STATE:
                     h.create_dataset(name, data=getattr(self, name))
-                for i, o in enumerate(self.observers):
+                for i, o in enumerate(self.observers if observers else ()):
                     g = h.create_group(f"observer_{i}")
                     for k, v in o.state_dict().items():
                         g.create_dataset(k, data=np.asarray(v))

@@ -238,3 +238,26 @@ def test_virial_observer_periodic(tmp_path):
     p = sim.pressure_tensor()
     assert p.shape == (3, 3) and np.all(np.isfinite(p))
     assert len(vs.records["tensile_stress"]) == 10
+
+
+def test_compressed_state_serves_a_sweep(tmp_path):
+    """One compression, states saved at two targets; stretching the saved state gives bitwise the result
+    of the straight BCCA -> compress -> stretch pipeline (model_spec F; issue 4 'Compress snapshots')."""
+    from granular_fw.protocol.tensile import read_state_info, run_compress, state_path
+
+    cfg = TensileConfig(**SMALL)
+    ref = run_tensile(cfg, out=str(tmp_path / "ref.h5"), plots=False)
+    comp = run_compress(cfg, [0.2, SMALL["phi_init"]], out=str(tmp_path / "c.h5"), states_dir=str(tmp_path / "st"))
+    assert sorted(comp["states"]) == [0.2, SMALL["phi_init"]]
+    info = read_state_info(state_path(str(tmp_path / "st"), 0.2))
+    assert 0.2 <= info["phi"] < 0.21
+    path = state_path(str(tmp_path / "st"), SMALL["phi_init"])
+    res = run_tensile(TensileConfig(**SMALL, initial_state=path), out=str(tmp_path / "s.h5"), plots=False)
+    for k in ("tensile_strength_Pa", "phi_at_peak", "phi_init", "steps", "contacts_end"):
+        assert res[k] == ref[k], k
+    assert res["stretch_steps"] < res["steps"]
+    # a state made with other physics is refused, naming the setting
+    with pytest.raises(ValueError, match="surface_energy"):
+        run_tensile(TensileConfig(**SMALL, initial_state=path, surface_energy=0.05), out=str(tmp_path / "x.h5"))
+    with pytest.raises(FileNotFoundError, match="initial_state"):
+        run_tensile(TensileConfig(**SMALL, initial_state=str(tmp_path / "nope.h5")), out=str(tmp_path / "y.h5"))

@@ -21,6 +21,8 @@ OPTIONS = [
     ("--threads", "threads", int, "numba threads"),
     ("--window", "window", int, "stress averaging window [steps]"),
     ("--relax-steps", "relax_steps", int, "relaxation steps between compression and stretching"),
+    ("--initial-state", "initial_state", str, "stretch a state saved by `granular-fw compress --states` "
+     "(skips the compression; phi_init is the state's)"),
 ]
 
 
@@ -76,12 +78,14 @@ def _cmd_compress(args):
     cfg = _config(args)
     targets = args.targets or [cfg.phi_init]
     cfg = cfg.__class__(**{**__import__("attrs").asdict(cfg), "phi_init": max(targets)})
-    res = run_compress(cfg, targets, out=args.out)
+    res = run_compress(cfg, targets, out=args.out, states_dir=args.states)
     r = res["records"]
     print(f"{'phi':>10} {'P [Pa]':>12}")
     for phi, p in zip(r["filling_factor"], r["pressure"]):
         print(f"{phi:10.4g} {p:12.4g}")
     print(f"wrote {args.out} and {res['plot']} ({res['steps']} steps, {res['wall_time_s']:.1f} s)")
+    for phi, path in sorted(res["states"].items()):
+        print(f"state at phi = {phi:g}: {path}  (granular-fw tensile --initial-state {path})")
     return 0
 
 
@@ -97,4 +101,5 @@ def register(sub):
     _add_options(sp)
     sp.add_argument("--targets", type=float, nargs="*", help="filling factors to reach (default phi_init)")
     sp.add_argument("--out", default="compress.h5")
+    sp.add_argument("--states", help="directory for the full state at each target (for tensile --initial-state)")
     sp.set_defaults(func=_cmd_compress)

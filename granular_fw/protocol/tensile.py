@@ -60,6 +60,7 @@ class TensileConfig:
     seed: int = 1
     threads: int | None = None
     frames: int = 20
+    initial_state: str | None = None  # a compressed state from ``run_compress(..., states_dir=...)``
 
     @material.validator
     def _m(self, attribute, value):
@@ -73,16 +74,17 @@ class TensileConfig:
             over["critical_rolling_displacement"] = self.critical_rolling_displacement
         return JKRDominikTielens(material=_material(self.material, **over), damping_coefficient=self.damping_coefficient)
 
-    def stress_window(self, dt: float) -> int:
+    def stress_window(self, dt: float, phi_init: float | None = None) -> int:
         """Steps per averaging window: 10^4 (T19 Fig. 3 left) or fewer, so that phi changes by at most
         10 % within a window while stretching (T19 section 2.5)."""
         if self.window is not None:
             return int(self.window)
-        n_phi = 0.1 * self.box_edge() / (2.0 * self.boundary_speed * dt)
+        n_phi = 0.1 * self.box_edge(phi_init) / (2.0 * self.boundary_speed * dt)
         return int(max(100, min(10_000, 100 * math.floor(n_phi / 100))))
 
-    def box_edge(self) -> float:
-        return (self.n * 4.0 / 3.0 * math.pi * self.radius**3 / self.phi_init) ** (1.0 / 3.0)
+    def box_edge(self, phi_init: float | None = None) -> float:
+        phi = self.phi_init if phi_init is None else phi_init
+        return (self.n * 4.0 / 3.0 * math.pi * self.radius**3 / phi) ** (1.0 / 3.0)
 
     def digest(self) -> str:
         d = attrs.asdict(self)
@@ -117,6 +119,52 @@ def build_simulation(cfg: TensileConfig, observers):
                       threads=cfg.threads)
 
 
+# the settings a compressed state must share with the run that stretches it
+_STATE_KEYS = ("material", "radius", "surface_energy", "critical_rolling_displacement", "damping_coefficient", "n")
+
+
+def _state_config(cfg: TensileConfig) -> dict:
+    d = attrs.asdict(cfg)
+    return {k: d[k] for k in _STATE_KEYS}
+
+
+def write_state(sim, cfg: TensileConfig, path: str, phi_target: float) -> None:
+    """Save a compressed state (positions, velocities, spins, contacts with their history, box) that
+    ``TensileConfig(initial_state=path)`` stretches without compressing again. The box is saved at rest,
+    as the compression stage leaves it when it finishes."""
+    rates = sim.box[6:15].copy()
+    sim.box[6:15] = 0.0
+    try:
+        sim.checkpoint(path, observers=False, extra={
+            "kind": "compressed_state", "phi_target": float(phi_target), "phi": float(sim.filling_factor()),
+            "config": json.dumps(_state_config(cfg)), "seed": int(cfg.seed),
+            "compression_rate": float(cfg.compression_rate), "max_speed_ratio": float(cfg.max_speed_ratio),
+            "step": int(sim.step)})
+    finally:
+        sim.box[6:15] = rates
+
+
+def read_state_info(path: str, cfg: TensileConfig | None = None) -> dict:
+    """The metadata of a compressed state; with ``cfg``, refuse a state made with other settings."""
+    import h5py
+
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"initial_state: no such file {path!r}")
+    with h5py.File(path, "r") as h:
+        extra = dict(h["extra"].attrs) if "extra" in h else {}
+    if extra.get("kind") != "compressed_state":
+        raise ValueError(f"initial_state {path!r} is not a compressed state (write one with "
+                         "`granular-fw compress --states DIR`)")
+    if cfg is not None:
+        have = json.loads(extra["config"])
+        want = _state_config(cfg)
+        bad = {k: (have.get(k), want[k]) for k in _STATE_KEYS if have.get(k) != want[k]}
+        if bad:
+            raise ValueError("initial_state was compressed with other settings (state, run): "
+                             + ", ".join(f"{k}: {a!r} vs {b!r}" for k, (a, b) in bad.items()))
+    return extra
+
+
 def run_tensile(cfg: TensileConfig, out: str = "tensile.h5", checkpoint_every: int | None = None,
                 resume: bool = True, log_stream=None, plots: bool = True, max_steps: int | None = None) -> dict:
     """Run (or resume) the pipeline; returns the results dictionary (also written to ``out``)."""
@@ -124,7 +172,8 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5", checkpoint_every: i
     ckpt = out + ".ckpt"
     model = cfg.model()
     dt = model.default_dt()
-    window = cfg.stress_window(dt)
+    state = read_state_info(cfg.initial_state, cfg) if cfg.initial_state else None
+    window = cfg.stress_window(dt, None if state is None else float(state["phi"]))
     vs = VirialStress(every=window)
     led = EnergyLedger(every=window)
     frame_every = max(window, 100_000)
@@ -132,7 +181,12 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5", checkpoint_every: i
                         parameters={"config." + k: ("" if v is None else v) for k, v in attrs.asdict(cfg).items()})
     log = ThermoLog(every=window, stream=log_stream, label="tensile")
     sim = build_simulation(cfg, [vs, led, writer, log])
-    stages = [Compress(targets=(cfg.phi_init,), rate=cfg.compression_rate, max_speed_ratio=cfg.max_speed_ratio)]
+    stages = []
+    if state is None:
+        stages.append(Compress(targets=(cfg.phi_init,), rate=cfg.compression_rate, max_speed_ratio=cfg.max_speed_ratio))
+    else:
+        sim.restore(cfg.initial_state)
+        sim.take_window()  # discard the compression's partial stress window
     if cfg.relax_steps:
         stages.append(Relax(steps=cfg.relax_steps))
     stretch = Stretch(boundary_speed=cfg.boundary_speed, grid=window)
@@ -151,7 +205,7 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5", checkpoint_every: i
 
     def on_stage_start(sim, idx):
         context["stage_steps"][idx] = sim.step
-        if idx > 0:
+        if idx > 0 or state is not None:
             vs.observe(sim)  # close the partial window at the stage boundary
             led.observe(sim)
 
@@ -235,6 +289,7 @@ def _results(cfg, sim, vs, led, stretch, context, wall):
         "ratio_to_eq33": pmax / pred,
         "compressive_strength_eq9_Pa": float(compressive_strength_eq9(mat, stretch.phi_init)),
         "steps": int(sim.step),
+        "stretch_steps": int(sim.step - context["stage_steps"][idx]),
         "particle_steps": int(sim.step) * sim.n,
         "wall_time_s": wall,
         "contacts_end": int(len(sim.contacts())),
@@ -288,8 +343,14 @@ def plot_results(cfg, vs, led, context, results, base):
     return files
 
 
-def run_compress(cfg: TensileConfig, targets, out="compress.h5", log_stream=None) -> dict:
-    """Compression only: P(phi) with Eq. 9 overlaid (``granular-fw compress``)."""
+def state_path(states_dir: str, phi: float) -> str:
+    return os.path.join(states_dir, f"state_phi{phi:g}.h5")
+
+
+def run_compress(cfg: TensileConfig, targets, out="compress.h5", log_stream=None, states_dir=None) -> dict:
+    """Compression only: P(phi) with Eq. 9 overlaid (``granular-fw compress``). With ``states_dir``,
+    the full state at each target is saved there (``state_phi<target>.h5``) for
+    ``TensileConfig(initial_state=...)``: one compression serves a whole phi_init sweep."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -302,8 +363,18 @@ def run_compress(cfg: TensileConfig, targets, out="compress.h5", log_stream=None
     writer = H5MDWriter(out, every=10**9, energies=False, flush_every=10**9)
     sim = build_simulation(cfg, [vs, led, writer, log])
     stage = Compress(targets=tuple(targets), rate=cfg.compression_rate, max_speed_ratio=cfg.max_speed_ratio)
+    context = {"virial": vs}
+    states = {}
+    if states_dir is not None:
+        os.makedirs(states_dir, exist_ok=True)
+
+        def snapshot(sim, phi):
+            states[phi] = state_path(states_dir, phi)
+            write_state(sim, cfg, states[phi], phi)
+
+        context["snapshot"] = snapshot
     t0 = time.perf_counter()
-    run_stages(sim, [stage], {"virial": vs})
+    run_stages(sim, [stage], context)
     wall = time.perf_counter() - t0
     _write_observables(writer, vs, led)
     writer.flush()
@@ -322,4 +393,4 @@ def run_compress(cfg: TensileConfig, targets, out="compress.h5", log_stream=None
     png = os.path.splitext(out)[0] + "_pressure.png"
     fig.savefig(png, dpi=120)
     plt.close(fig)
-    return {"records": r, "plot": png, "wall_time_s": wall, "steps": sim.step}
+    return {"records": r, "plot": png, "wall_time_s": wall, "steps": sim.step, "states": states}
