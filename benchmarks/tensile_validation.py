@@ -21,15 +21,19 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 RES = os.path.join(HERE, "results", "validation")
 IMG = os.path.join(HERE, "..", "docs", "img")
+STATES = os.path.join(HERE, "results", "states")  # compressed states (large; not committed)
 
 
-def stretch(n, phi_init, seed, v_b=1.0, rate=1e-5, beta=0.25, out_dir=RES, threads=None):
-    from granular_fw.protocol.tensile import TensileConfig, _stretch_slice, run_tensile
+def stretch(n, phi_init, seed, v_b=1.0, rate=1e-5, beta=0.25, out_dir=RES, threads=None, from_state=False):
+    from granular_fw.protocol.tensile import TensileConfig, read_state_info, run_tensile, state_path
 
     os.makedirs(out_dir, exist_ok=True)
+    state = None
+    if from_state:  # the state written by `compress --states` with the same n, seed, rate and beta
+        state = state_path(os.path.join(STATES, f"n{n}_s{seed}_cv{rate}_b{beta}"), phi_init)
     cfg = TensileConfig(n=n, phi_init=phi_init, seed=seed, boundary_speed=v_b, compression_rate=rate,
-                        max_speed_ratio=beta, threads=threads)
-    tag = f"stretch_n{n}_phi{phi_init}_s{seed}_vb{v_b}"
+                        max_speed_ratio=beta, threads=threads, initial_state=state)
+    tag = f"stretch_n{n}_phi{phi_init}_s{seed}_vb{v_b}" + (f"_cv{rate}_b{beta}" if from_state else "")
     res = run_tensile(cfg, out=os.path.join(out_dir, tag + ".h5"), plots=False)
     import h5py
 
@@ -41,19 +45,26 @@ def stretch(n, phi_init, seed, v_b=1.0, rate=1e-5, beta=0.25, out_dir=RES, threa
         res["energy"] = {k: o["energy"][k]["value"][()].tolist() for k in o["energy"]}
         res["energy_step"] = o["energy/total/step"][()].tolist()
     res["config"] = dict(n=n, phi_init=phi_init, seed=seed, v_b=v_b, rate=rate, beta=beta)
+    if state is not None:
+        info = read_state_info(state)
+        res["config"]["initial_state"] = os.path.relpath(state, HERE)
+        res["compression_steps"] = int(info["step"])
     with open(os.path.join(out_dir, tag + ".json"), "w") as fh:
         json.dump(res, fh)
     return res
 
 
-def compress(n, seed, rate, beta, target=0.3, out_dir=RES, window=5000):
+def compress(n, seed, rate, beta, target=0.3, out_dir=RES, window=5000, states=()):
     from granular_fw.protocol.tensile import TensileConfig, run_compress
 
     os.makedirs(out_dir, exist_ok=True)
-    cfg = TensileConfig(n=n, phi_init=target, seed=seed, compression_rate=rate, max_speed_ratio=beta, window=window)
+    targets = sorted(set(states) | {target})
+    cfg = TensileConfig(n=n, phi_init=max(targets), seed=seed, compression_rate=rate, max_speed_ratio=beta,
+                        window=window)
     tag = f"compress_n{n}_s{seed}_cv{rate}_b{beta}"
     t0 = time.perf_counter()
-    res = run_compress(cfg, [target], out=os.path.join(out_dir, tag + ".h5"))
+    res = run_compress(cfg, targets, out=os.path.join(out_dir, tag + ".h5"),
+                       states_dir=os.path.join(STATES, f"n{n}_s{seed}_cv{rate}_b{beta}") if states else None)
     r = res["records"]
     out = {"phi": r["filling_factor"].tolist(), "pressure": r["pressure"].tolist(), "steps": res["steps"],
            "wall_time_s": time.perf_counter() - t0, "config": dict(n=n, seed=seed, rate=rate, beta=beta)}
@@ -181,20 +192,22 @@ def main(argv=None):
     s.add_argument("--v-b", type=float, default=1.0)
     s.add_argument("--rate", type=float, default=1e-5)
     s.add_argument("--beta", type=float, default=0.25)
+    s.add_argument("--from-state", action="store_true", help="stretch the state saved by `compress --states`")
     c = sub.add_parser("compress")
     c.add_argument("--n", type=int, default=1024)
     c.add_argument("--seed", type=int, default=1)
     c.add_argument("--rate", type=float, default=1e-5)
     c.add_argument("--beta", type=float, default=0.25)
     c.add_argument("--target", type=float, default=0.3)
+    c.add_argument("--states", type=float, nargs="*", default=(), help="save the full state at these phi")
     sub.add_parser("figures")
     a = ap.parse_args(argv)
     if a.cmd == "stretch":
         for seed in a.seeds:
-            r = stretch(a.n, a.phi_init, seed, a.v_b, a.rate, a.beta)
+            r = stretch(a.n, a.phi_init, seed, a.v_b, a.rate, a.beta, from_state=a.from_state)
             print(seed, r["tensile_strength_Pa"], r["phi_at_peak_over_phi_init"], r["ratio_to_eq33"], r["wall_time_s"])
     elif a.cmd == "compress":
-        r = compress(a.n, a.seed, a.rate, a.beta, a.target)
+        r = compress(a.n, a.seed, a.rate, a.beta, a.target, states=a.states)
         print(compression_checks([r]))
     else:
         figures()

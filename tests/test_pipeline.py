@@ -261,3 +261,18 @@ def test_compressed_state_serves_a_sweep(tmp_path):
         run_tensile(TensileConfig(**SMALL, initial_state=path, surface_energy=0.05), out=str(tmp_path / "x.h5"))
     with pytest.raises(FileNotFoundError, match="initial_state"):
         run_tensile(TensileConfig(**SMALL, initial_state=str(tmp_path / "nope.h5")), out=str(tmp_path / "y.h5"))
+
+
+def test_coarsen_windows():
+    """Merged windows: step-weighted means, the longest group with <= 10 % phi change."""
+    from granular_fw.protocol.tensile import coarsen_windows
+
+    phi = 0.2 / (1 + 0.03 * np.arange(1, 21))  # L grows 3 % of L0 per window
+    px = np.arange(20.0)
+    counts = np.full(20, 100)
+    counts[1] = 300
+    pm, phim, k = coarsen_windows(px, phi, counts, 0.2)
+    assert k == 3  # 3 windows: phi 0.2 -> 0.2/1.09, a 8.3 % change; 4 would be 10.7 %
+    assert len(pm) == 6
+    assert pm[0] == pytest.approx((0 * 100 + 1 * 300 + 2 * 100) / 500)
+    assert pm[1] == pytest.approx(4.0) and phim[1] == pytest.approx(phi[3:6].mean())

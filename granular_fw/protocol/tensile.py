@@ -271,6 +271,25 @@ def _stretch_slice(vs, context, idx_stretch):
     return r, sel
 
 
+def coarsen_windows(px, phi, counts, phi_start, max_phi_change=0.1):
+    """Merge consecutive stress windows into the longest fixed-size groups within which phi changes by at
+    most ``max_phi_change`` (relative), as T19 Fig. 3 (right) does with 2e5-step windows. Returns
+    (group means of P_x weighted by steps, group mean phi, windows per group)."""
+    px, phi, counts = (np.asarray(a, float) for a in (px, phi, counts))
+    if len(px) == 0:
+        return px, phi, 0
+    edges = np.concatenate([[phi_start], phi])
+    k = 1
+    while k < len(px) and abs(edges[k + 1] - edges[0]) / edges[0] <= max_phi_change:
+        k += 1
+    m = len(px) // k
+    if m == 0:
+        return px[:0], phi[:0], k
+    w = counts[:m * k].reshape(m, k)
+    pm = (px[:m * k].reshape(m, k) * w).sum(1) / w.sum(1)
+    return pm, phi[:m * k].reshape(m, k).mean(1), k
+
+
 def _results(cfg, sim, vs, led, stretch, context, wall):
     idx = max(context["stage_steps"])
     r, sel = _stretch_slice(vs, context, idx)
@@ -280,6 +299,8 @@ def _results(cfg, sim, vs, led, stretch, context, wall):
     pmax = float(px[k])
     mat = cfg.model().material
     pred = float(tensile_strength_eq33(mat, stretch.phi_init))
+    pc, phic, kc = coarsen_windows(px, phi, r["window_steps"][sel], stretch.phi_init)
+    kk = int(np.argmax(pc)) if len(pc) else 0
     return {
         "phi_init": float(stretch.phi_init),
         "tensile_strength_Pa": pmax,
@@ -288,6 +309,10 @@ def _results(cfg, sim, vs, led, stretch, context, wall):
         "eq33_prediction_Pa": pred,
         "ratio_to_eq33": pmax / pred,
         "compressive_strength_eq9_Pa": float(compressive_strength_eq9(mat, stretch.phi_init)),
+        # the same with windows merged up to a 10 % change of phi (T19 Fig. 3 right)
+        "tensile_strength_coarse_Pa": float(pc[kk]) if len(pc) else math.nan,
+        "phi_at_peak_coarse_over_phi_init": float(phic[kk] / stretch.phi_init) if len(pc) else math.nan,
+        "coarse_window_steps": int(kc * (r["window_steps"][sel][0] if sel.any() else 0)),
         "steps": int(sim.step),
         "stretch_steps": int(sim.step - context["stage_steps"][idx]),
         "particle_steps": int(sim.step) * sim.n,
