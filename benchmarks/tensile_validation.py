@@ -82,6 +82,31 @@ def binned(phi, p, edges):
     return np.array(out)
 
 
+RATE_EDGES = np.array([0.01, 0.02, 0.03, 0.05, 0.1, 0.2])
+
+
+def binned_ratio(r, edges, blocks=4):
+    """Per phi bin: mean of P / Eq. 9 over the windows in the bin, and a standard error from the spread
+    of ``blocks`` consecutive sub-blocks (windows are correlated, so the naive error is too small)."""
+    import granular_fw as gf
+    from granular_fw.physics import compressive_strength_eq9
+
+    ice = gf.material("ice")
+    phi, p = np.asarray(r["phi"]), np.asarray(r["pressure"])
+    mean, err = [], []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        m = np.flatnonzero((phi >= lo) & (phi < hi))
+        if len(m) < blocks:
+            mean.append(np.nan)
+            err.append(np.nan)
+            continue
+        q = p[m] / compressive_strength_eq9(ice, phi[m])
+        b = np.array([x.mean() for x in np.array_split(q, blocks)])
+        mean.append(q.mean())
+        err.append(b.std(ddof=1) / np.sqrt(blocks))
+    return np.array(mean), np.array(err)
+
+
 def compression_checks(runs):
     """Slope of log P vs log phi over 0.01-0.1 and level against Eq. 9, per run."""
     import granular_fw as gf
@@ -94,9 +119,24 @@ def compression_checks(runs):
         m = (phi >= 0.01) & (phi <= 0.1) & (p > 0)
         slope = np.polyfit(np.log(phi[m]), np.log(p[m]), 1)[0] if m.sum() > 3 else np.nan
         ratio = np.exp(np.mean(np.log(p[m] / compressive_strength_eq9(ice, phi[m])))) if m.any() else np.nan
+        bm, be = binned_ratio(r, RATE_EDGES)
         rows.append(dict(config=r["config"], slope=float(slope), level_over_eq9=float(ratio), steps=r["steps"],
-                         wall_time_s=r["wall_time_s"]))
+                         wall_time_s=r["wall_time_s"], bin_edges=RATE_EDGES.tolist(),
+                         bin_ratio_to_eq9=[round(float(x), 4) for x in bm], bin_error=[round(float(x), 4) for x in be]))
     return rows
+
+
+def _stretch_curve(r):
+    """(phi, P_x) of the stretch part of a run (after the compression's last record)."""
+    phi, px, steps = np.array(r["curve_phi"]), np.array(r["curve_px"]), np.array(r["curve_step"])
+    s0 = r["steps"] - r["stretch_steps"] if "stretch_steps" in r else steps[np.argmax(phi)]
+    sel = steps > s0
+    return phi[sel], px[sel]
+
+
+def _label(c):
+    lab = f"N={c['n']}, $\\phi_{{init}}$={c['phi_init']:.3g}, seed {c['seed']}, $v_b$={c['v_b'] * 100:g} cm/s"
+    return lab + f", $\\beta$={c['beta']:g}"
 
 
 def figures():
@@ -112,32 +152,28 @@ def figures():
     os.makedirs(IMG, exist_ok=True)
     st = [json.load(open(f)) for f in sorted(glob.glob(os.path.join(RES, "stretch_*.json")))]
     if st:
-        fig, ax = plt.subplots(figsize=(6, 4.2))
+        # every run on one scale: P_x / Eq. 33(phi_init) against phi / phi_init
+        fig, ax = plt.subplots(figsize=(7, 4.6))
         for r in st:
-            phi, px, steps = np.array(r["curve_phi"]), np.array(r["curve_px"]), np.array(r["curve_step"])
-            sel = steps > steps[np.argmax(phi)] if len(steps) else slice(None)
-            sel = phi <= r["phi_init"] * 1.0001
-            sel &= np.arange(len(phi)) >= np.argmax(phi >= r["phi_init"] * 0.999)
-            ax.plot(phi[sel], px[sel], "-", lw=1, label=f"N={r['config']['n']} seed {r['config']['seed']}")
-        g = np.linspace(0.05, 0.2, 40)
-        ax.plot(g, compressive_strength_eq9(ice, g), "y-", label="compressive strength, Eq. 9 (E_roll of T19)")
-        phis = sorted({r["phi_init"] for r in st})
-        for p0 in phis:
-            ax.axhline(float(tensile_strength_eq33(ice, p0)), color="k", ls="--", lw=0.8)
-        ax.text(0.98, 0.95, "dashed: Eq. 33 at $\\phi_{init}$", transform=ax.transAxes, ha="right", va="top", fontsize=8)
+            phi, px = _stretch_curve(r)
+            ls = "-" if r["config"]["n"] == 1024 else "--"
+            ax.plot(phi / r["phi_init"], px / r["eq33_prediction_Pa"], ls, lw=1, label=_label(r["config"] | {"phi_init": r["phi_init"]}))
+        ax.axvspan(0.35, 0.65, color="0.9", zorder=0, label=r"T19: peak near $\phi_{init}/2$ (0.35-0.65)")
+        ax.axhline(1.0, color="k", ls=":", lw=0.8)
         ax.invert_xaxis()
-        ax.set_xlabel(r"$\phi$")
-        ax.set_ylabel(r"$P_x$ [Pa] (window mean)")
-        ax.legend(fontsize=7, loc="center right")
+        ax.set_xlabel(r"$\phi / \phi_{init}$")
+        ax.set_ylabel(r"$P_x$ / Eq. 33 $(0.12 F_c r_0^{-2} \phi_{init}^{1.8})$")
+        ax.legend(fontsize=6, loc="lower center")
         fig.tight_layout()
         fig.savefig(os.path.join(IMG, "tensile_px_phi.png"), dpi=130)
         plt.close(fig)
-        # Fig. 9 analogue from the first run
-        r = st[0]
+        # Fig. 9 analogue from the first slow run (or the first run)
+        slow = [r for r in st if r["config"].get("initial_state")] or st
+        r = slow[0]
         e = {k: np.array(v) for k, v in r["energy"].items()}
         estep = np.array(r["energy_step"])
         cstep, cphi = np.array(r["curve_step"]), np.array(r["curve_phi"])
-        s0 = cstep[np.argmax(cphi >= r["phi_init"] * 0.999)]
+        s0 = r["steps"] - r["stretch_steps"] if "stretch_steps" in r else cstep[np.argmax(cphi)]
         m = estep >= s0
         phi_e = np.interp(estep[m], cstep, cphi)
         fig, ax = plt.subplots(figsize=(6, 4.2))
@@ -150,6 +186,7 @@ def figures():
         ax.axvline(r["phi_at_peak"], color="gray", lw=0.8)
         ax.set_yscale("log")
         ax.invert_xaxis()
+        ax.set_title(_label(r["config"] | {"phi_init": r["phi_init"]}), fontsize=7)
         ax.set_xlabel(r"$\phi$")
         ax.set_ylabel("energy dissipated since the stretch began [J]")
         ax.legend(fontsize=7)
@@ -158,24 +195,33 @@ def figures():
         plt.close(fig)
     cp = [json.load(open(f)) for f in sorted(glob.glob(os.path.join(RES, "compress_*.json")))]
     if cp:
-        fig, ax = plt.subplots(figsize=(6, 4.2))
+        fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 4.2))
         for r in cp:
             phi, p = np.array(r["phi"]), np.array(r["pressure"])
             ok = p > 0
             c = r["config"]
-            ax.loglog(phi[ok], p[ok], ".", ms=3, label=f"N={c['n']}, C_v={c['rate']:g}, beta={c['beta']:g}")
+            lab = f"N={c['n']}, seed {c['seed']}, C_v={c['rate']:g}, $\\beta$={c['beta']:g}"
+            ax.loglog(phi[ok], p[ok], ".", ms=2, label=lab)
+            m, e = binned_ratio(r, RATE_EDGES)
+            mid = np.sqrt(RATE_EDGES[1:] * RATE_EDGES[:-1]) * (1 + 0.03 * (np.log2(c["beta"]) + 2))
+            bx.errorbar(mid, m, e, marker="o", ms=3, capsize=2, lw=1, label=lab)
         g = np.logspace(-2.3, np.log10(0.3), 50)
         ax.loglog(g, compressive_strength_eq9(ice, g), "y-", label="Eq. 9, E_roll of T19 Eq. 1")
         ax.loglog(g, compressive_strength_eq9(ice, g, "w07"), "y:", label="Eq. 9, E_roll of W07 (half)")
         ax.set_xlabel(r"$\phi$")
-        ax.set_ylabel("compressive pressure [Pa]")
-        ax.legend(fontsize=7)
+        ax.set_ylabel("compressive pressure [Pa] (5000-step windows)")
+        ax.legend(fontsize=6)
+        bx.axhline(1.0, color="y")
+        bx.set_xscale("log")
+        bx.set_xlabel(r"$\phi$ (bins)")
+        bx.set_ylabel("P / Eq. 9 (bin mean, block-average error)")
         fig.tight_layout()
         fig.savefig(os.path.join(IMG, "compress_p_phi.png"), dpi=130)
         plt.close(fig)
-    summary = {"stretch": [{k: r[k] for k in ("phi_init", "tensile_strength_Pa", "phi_at_peak_over_phi_init",
-                                              "eq33_prediction_Pa", "ratio_to_eq33", "steps", "particle_steps",
-                                              "wall_time_s")} | {"config": r["config"]} for r in st],
+    keys = ("phi_init", "tensile_strength_Pa", "phi_at_peak_over_phi_init", "tensile_strength_coarse_Pa",
+            "phi_at_peak_coarse_over_phi_init", "eq33_prediction_Pa", "ratio_to_eq33", "steps", "stretch_steps",
+            "particle_steps", "wall_time_s")
+    summary = {"stretch": [{k: r[k] for k in keys if k in r} | {"config": r["config"]} for r in st],
                "compress": compression_checks(cp)}
     with open(os.path.join(RES, "summary.json"), "w") as fh:
         json.dump(summary, fh, indent=1)

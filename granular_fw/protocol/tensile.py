@@ -312,7 +312,7 @@ def _results(cfg, sim, vs, led, stretch, context, wall):
         # the same with windows merged up to a 10 % change of phi (T19 Fig. 3 right)
         "tensile_strength_coarse_Pa": float(pc[kk]) if len(pc) else math.nan,
         "phi_at_peak_coarse_over_phi_init": float(phic[kk] / stretch.phi_init) if len(pc) else math.nan,
-        "coarse_window_steps": int(kc * (r["window_steps"][sel][0] if sel.any() else 0)),
+        "coarse_window_steps": int(kc * (np.median(r["window_steps"][sel]) if sel.any() else 0)),
         "steps": int(sim.step),
         "stretch_steps": int(sim.step - context["stage_steps"][idx]),
         "particle_steps": int(sim.step) * sim.n,
