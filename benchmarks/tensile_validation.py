@@ -24,13 +24,14 @@ IMG = os.path.join(HERE, "..", "docs", "img")
 STATES = os.path.join(HERE, "results", "states")  # compressed states (large; not committed)
 
 
-def stretch(n, phi_init, seed, v_b=1.0, rate=1e-5, beta=0.25, out_dir=RES, threads=None, from_state=False):
+def stretch(n, phi_init, seed, v_b=1.0, rate=1e-5, beta=0.25, out_dir=RES, threads=None, from_state=False,
+            states_dir=None):
     from granular_fw.protocol.tensile import TensileConfig, read_state_info, run_tensile, state_path
 
     os.makedirs(out_dir, exist_ok=True)
     state = None
     if from_state:  # the state written by `compress --states` with the same n, seed, rate and beta
-        state = state_path(os.path.join(STATES, f"n{n}_s{seed}_cv{rate}_b{beta}"), phi_init)
+        state = state_path(os.path.join(states_dir or STATES, f"n{n}_s{seed}_cv{rate}_b{beta}"), phi_init)
     cfg = TensileConfig(n=n, phi_init=phi_init, seed=seed, boundary_speed=v_b, compression_rate=rate,
                         max_speed_ratio=beta, threads=threads, initial_state=state)
     tag = f"stretch_n{n}_phi{phi_init}_s{seed}_vb{v_b}" + (f"_cv{rate}_b{beta}" if from_state else "")
@@ -47,14 +48,14 @@ def stretch(n, phi_init, seed, v_b=1.0, rate=1e-5, beta=0.25, out_dir=RES, threa
     res["config"] = dict(n=n, phi_init=phi_init, seed=seed, v_b=v_b, rate=rate, beta=beta)
     if state is not None:
         info = read_state_info(state)
-        res["config"]["initial_state"] = os.path.relpath(state, HERE)
+        res["config"]["initial_state"] = os.path.basename(os.path.dirname(state)) + "/" + os.path.basename(state)
         res["compression_steps"] = int(info["step"])
     with open(os.path.join(out_dir, tag + ".json"), "w") as fh:
         json.dump(res, fh)
     return res
 
 
-def compress(n, seed, rate, beta, target=0.3, out_dir=RES, window=5000, states=()):
+def compress(n, seed, rate, beta, target=0.3, out_dir=RES, window=5000, states=(), states_dir=None):
     from granular_fw.protocol.tensile import TensileConfig, run_compress
 
     os.makedirs(out_dir, exist_ok=True)
@@ -64,7 +65,7 @@ def compress(n, seed, rate, beta, target=0.3, out_dir=RES, window=5000, states=(
     tag = f"compress_n{n}_s{seed}_cv{rate}_b{beta}"
     t0 = time.perf_counter()
     res = run_compress(cfg, targets, out=os.path.join(out_dir, tag + ".h5"),
-                       states_dir=os.path.join(STATES, f"n{n}_s{seed}_cv{rate}_b{beta}") if states else None)
+                       states_dir=os.path.join(states_dir or STATES, f"n{n}_s{seed}_cv{rate}_b{beta}") if states else None)
     r = res["records"]
     out = {"phi": r["filling_factor"].tolist(), "pressure": r["pressure"].tolist(), "steps": res["steps"],
            "wall_time_s": time.perf_counter() - t0, "config": dict(n=n, seed=seed, rate=rate, beta=beta)}
@@ -107,6 +108,29 @@ def binned_ratio(r, edges, blocks=4):
     return np.array(mean), np.array(err)
 
 
+def reduced_pressure(r, lo, hi, per_decade=20):
+    """P / phi^3 in log-phi bins (``per_decade`` per decade) over [lo, hi): the bin mean of the window
+    pressures divided by the bin centre cubed. NaN where a bin has no window."""
+    phi, p = np.asarray(r["phi"]), np.asarray(r["pressure"])
+    e = np.logspace(np.log10(lo), np.log10(hi), int(round(per_decade * np.log10(hi / lo))) + 1)
+    out = []
+    for a, b in zip(e[:-1], e[1:]):
+        m = (phi >= a) & (phi < b)
+        out.append(np.mean(p[m]) / np.sqrt(a * b) ** 3 if m.any() else np.nan)
+    return np.array(out)
+
+
+def rate_ratio(fast, slow, lo, hi):
+    """How much P(phi) changes between two compression rates over [lo, hi): the geometric mean over
+    log-phi bins of P_fast / P_slow, and the standard error of that mean (bin-to-bin scatter)."""
+    a, b = reduced_pressure(fast, lo, hi), reduced_pressure(slow, lo, hi)
+    ok = np.isfinite(a) & np.isfinite(b) & (a > 0) & (b > 0)
+    if ok.sum() < 3:
+        return np.nan, np.nan
+    d = np.log(a[ok] / b[ok])
+    return float(np.exp(d.mean())), float(np.exp(d.std(ddof=1) / np.sqrt(ok.sum())) - 1)
+
+
 def compression_checks(runs):
     """Slope of log P vs log phi over 0.01-0.1 and level against Eq. 9, per run."""
     import granular_fw as gf
@@ -124,6 +148,23 @@ def compression_checks(runs):
                          wall_time_s=r["wall_time_s"], bin_edges=RATE_EDGES.tolist(),
                          bin_ratio_to_eq9=[round(float(x), 4) for x in bm], bin_error=[round(float(x), 4) for x in be]))
     return rows
+
+
+RATE_RANGES = ((0.01, 0.03), (0.03, 0.1), (0.01, 0.1), (0.05, 0.3))
+
+
+def rate_pairs(runs):
+    """P_fast / P_slow for each halving of beta (same N and seed), over the RATE_RANGES."""
+    out = []
+    key = lambda r: (r["config"]["n"], r["config"]["seed"])
+    for k in sorted({key(r) for r in runs}):
+        grp = sorted((r for r in runs if key(r) == k), key=lambda r: -r["config"]["beta"])
+        for f, sl in zip(grp[:-1], grp[1:]):
+            row = {"n": k[0], "seed": k[1], "beta_fast": f["config"]["beta"], "beta_slow": sl["config"]["beta"]}
+            for lo, hi in RATE_RANGES:
+                row[f"{lo}-{hi}"] = [round(x, 4) for x in rate_ratio(f, sl, lo, hi)]
+            out.append(row)
+    return out
 
 
 def _stretch_curve(r):
@@ -222,7 +263,7 @@ def figures():
             "phi_at_peak_coarse_over_phi_init", "eq33_prediction_Pa", "ratio_to_eq33", "steps", "stretch_steps",
             "particle_steps", "wall_time_s")
     summary = {"stretch": [{k: r[k] for k in keys if k in r} | {"config": r["config"]} for r in st],
-               "compress": compression_checks(cp)}
+               "compress": compression_checks(cp), "rate_pairs": rate_pairs(cp)}
     with open(os.path.join(RES, "summary.json"), "w") as fh:
         json.dump(summary, fh, indent=1)
     print(json.dumps(summary, indent=1))
