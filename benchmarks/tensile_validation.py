@@ -269,6 +269,54 @@ def figures():
     print(json.dumps(summary, indent=1))
 
 
+def _coarse(r):
+    """(coarse P_max, its phi / phi_init): windows merged to <= 10 % phi change (T19 Fig. 3 right);
+    recomputed from the stored curve for runs that predate the field."""
+    if "tensile_strength_coarse_Pa" in r:
+        return r["tensile_strength_coarse_Pa"], r["phi_at_peak_coarse_over_phi_init"]
+    from granular_fw.protocol.tensile import coarsen_windows
+
+    phi, px = _stretch_curve(r)
+    pm, phim, _ = coarsen_windows(px, phi, np.ones(len(px)), r["phi_init"])
+    k = int(np.argmax(pm))
+    return float(pm[k]), float(phim[k] / r["phi_init"])
+
+
+def tables():
+    """Markdown tables for docs/tensile.md from the result JSONs."""
+    st = [json.load(open(f)) for f in sorted(glob.glob(os.path.join(RES, "stretch_*.json")))]
+    print("| N | phi_init | seed | v_b [cm/s] | compression (C_v, beta) | P_max [Pa] | / Eq. 33 | phi_peak/phi_init "
+          "| coarse P_max / Eq. 33 | coarse phi_peak/phi_init | stretch steps | wall [s] |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in sorted(st, key=lambda r: (r["config"]["n"], round(r["phi_init"], 2), r["config"]["v_b"],
+                                       -r["config"]["beta"], r["config"]["seed"])):
+        c = r["config"]
+        cp_, cphi = _coarse(r)
+        cr = cp_ / r["eq33_prediction_Pa"]
+        print(f"| {c['n']} | {r['phi_init']:.3f} | {c['seed']} | {c['v_b'] * 100:g} | {c['rate']:g}, {c['beta']:g} "
+              f"| {r['tensile_strength_Pa']:.3g} | {r['ratio_to_eq33']:.2f} | {r['phi_at_peak_over_phi_init']:.3f} "
+              f"| {cr:.2f} | {cphi:.3f} "
+              f"| {r.get('stretch_steps', r['steps'] - r['curve_step'][int(np.argmax(r['curve_phi']))]):,} "
+              f"| {r['wall_time_s']:.0f} |")
+    cp = [json.load(open(f)) for f in sorted(glob.glob(os.path.join(RES, "compress_*.json")))]
+    print()
+    print("| seed | C_v | beta | slope 0.01-0.1 | level / Eq. 9 | " + " | ".join(
+        f"{a:g}-{b:g}" for a, b in zip(RATE_EDGES[:-1], RATE_EDGES[1:])) + " | steps |")
+    print("|---" * (6 + len(RATE_EDGES) - 1) + "|")
+    for c in sorted(compression_checks(cp), key=lambda c: (c["config"]["seed"], -c["config"]["beta"])):
+        cells = " | ".join("-" if not np.isfinite(m) else f"{m:.2f} ± {e:.2f}"
+                           for m, e in zip(c["bin_ratio_to_eq9"], c["bin_error"]))
+        print(f"| {c['config']['seed']} | {c['config']['rate']:g} | {c['config']['beta']:g} | {c['slope']:.2f} "
+              f"| {c['level_over_eq9']:.2f} | {cells} | {c['steps']:,} |")
+    print()
+    print("| seed | beta: fast -> slow | " + " | ".join(f"{a:g}-{b:g}" for a, b in RATE_RANGES) + " |")
+    print("|---" * (2 + len(RATE_RANGES)) + "|")
+    for r in rate_pairs(cp):
+        cells = " | ".join("-" if not np.isfinite(r[f"{a}-{b}"][0]) else f"{r[f'{a}-{b}'][0]:.2f} ± {r[f'{a}-{b}'][1]:.2f}"
+                           for a, b in RATE_RANGES)
+        print(f"| {r['seed']} | {r['beta_fast']:g} -> {r['beta_slow']:g} | {cells} |")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -288,6 +336,7 @@ def main(argv=None):
     c.add_argument("--target", type=float, default=0.3)
     c.add_argument("--states", type=float, nargs="*", default=(), help="save the full state at these phi")
     sub.add_parser("figures")
+    sub.add_parser("tables")
     a = ap.parse_args(argv)
     if a.cmd == "stretch":
         for seed in a.seeds:
@@ -296,6 +345,8 @@ def main(argv=None):
     elif a.cmd == "compress":
         r = compress(a.n, a.seed, a.rate, a.beta, a.target, states=a.states)
         print(compression_checks([r]))
+    elif a.cmd == "tables":
+        tables()
     else:
         figures()
     return 0
