@@ -90,3 +90,17 @@ def test_stretch_peak_and_strength_phi01(work, seed):
     r = _stretch(work, seed, 0.1)
     assert 0.35 <= r["phi_at_peak_over_phi_init"] <= 0.65
     assert 1 / 1.5 <= r["ratio_to_eq33"] <= 1.5
+
+
+def test_main_job_defaults(tmp_path):
+    """`granular-fw tensile` with its defaults (phi_init = 0.1, v_b = 0.5 m/s, fast compression)."""
+    import json
+    import subprocess
+
+    out = tmp_path / "tensile.h5"
+    subprocess.run([sys.executable, "-m", "granular_fw.cli", "tensile", "--out", str(out), "--json",
+                    str(tmp_path / "r.json")], check=True, capture_output=True)
+    r = json.loads((tmp_path / "r.json").read_text())
+    assert 0.35 <= r["phi_at_peak_over_phi_init"] <= 0.65
+    assert 1 / 1.5 <= r["ratio_to_eq33"] <= 1.5
+    assert (tmp_path / "tensile_stress.png").exists() and (tmp_path / "tensile_dissipation.png").exists()

@@ -51,8 +51,9 @@ class TensileConfig:
     critical_rolling_displacement: float | None = None
     damping_coefficient: float = attrs.field(default=0.01, converter=float, validator=_in(0, 10, "k_n", "", open_lo=False))
     n: int = attrs.field(default=1024, validator=_pow2)
-    phi_init: float = attrs.field(default=0.2, converter=float, validator=_in(0, 0.6, "phi_init"))
-    boundary_speed: float = attrs.field(default=1.0, converter=float, validator=_in(0, 100, "v_b", "m/s"))
+    # T19's fiducial phi_init; v_b = 0.23 c_s,eff(0.1) keeps the stretch quasi-static and the run short
+    phi_init: float = attrs.field(default=0.1, converter=float, validator=_in(0, 0.6, "phi_init"))
+    boundary_speed: float = attrs.field(default=0.5, converter=float, validator=_in(0, 100, "v_b", "m/s"))
     compression_rate: float = attrs.field(default=1e-4, converter=float, validator=_in(0, 1e-2, "C_v"))
     max_speed_ratio: float = attrs.field(default=1.0, converter=float, validator=_in(0, 10, "beta"))
     relax_steps: int = 0
@@ -333,7 +334,10 @@ def plot_results(cfg, vs, led, context, results, base):
     phi, px = r["filling_factor"][sel], r["tensile_stress"][sel]
     files = []
     fig, ax = plt.subplots(figsize=(5.5, 4))
-    ax.plot(phi, px, "o-", ms=3, label=f"simulation (N={cfg.n}, seed {cfg.seed})")
+    ax.plot(phi, px, "o-", ms=3, label=f"simulation (N={cfg.n}, seed {cfg.seed}), {int(np.median(r['window_steps'][sel]))}-step windows")
+    pc, phic, kc = coarsen_windows(px, phi, r["window_steps"][sel], results["phi_init"])
+    if kc > 1 and len(pc):
+        ax.plot(phic, pc, "s-", ms=4, lw=1.5, label=f"windows merged to <= 10 % change of phi (x{kc})")
     grid = np.linspace(max(phi.min(), 1e-3), results["phi_init"], 50)
     ax.plot(grid, compressive_strength_eq9(mat, grid), "y-", label=r"compressive $E_{roll}\phi^3/r_0^3$ (Eq. 9)")
     ax.axhline(results["eq33_prediction_Pa"], color="k", ls="--", lw=0.8, label=r"Eq. 33 at $\phi_{init}$")
