@@ -60,9 +60,13 @@ def _cmd_tensile(args):
 
     cfg = _config(args)
     res = run_tensile(cfg, out=args.out, checkpoint_every=args.checkpoint_every, resume=not args.fresh)
-    print(f"tensile strength P_max = {res['tensile_strength_Pa']:.4g} Pa at phi = {res['phi_at_peak']:.4g} "
-          f"({res['phi_at_peak_over_phi_init']:.3f} phi_init)")
-    print(f"Eq. 33 (0.12 F_c/r0^2 phi_init^1.8) = {res['eq33_prediction_Pa']:.4g} Pa; ratio {res['ratio_to_eq33']:.3f}")
+    pred = res["eq33_prediction_Pa"]
+    print(f"tensile strength P_max = {res['tensile_strength_coarse_Pa']:.4g} Pa at "
+          f"{res['phi_at_peak_coarse_over_phi_init']:.3f} phi_init (windows of {res['coarse_window_steps']} steps, "
+          f"phi changing <= 10 % in each: T19 section 2.5); ratio to Eq. 33 {res['tensile_strength_coarse_Pa'] / pred:.3f}")
+    print(f"  with the {res['window_steps']}-step windows: {res['tensile_strength_Pa']:.4g} Pa at phi = "
+          f"{res['phi_at_peak']:.4g} ({res['phi_at_peak_over_phi_init']:.3f} phi_init); ratio {res['ratio_to_eq33']:.3f}")
+    print(f"Eq. 33 (0.12 F_c/r0^2 phi_init^1.8) = {pred:.4g} Pa")
     print(f"compressive strength (Eq. 9, E_roll of T19) at phi_init = {res['compressive_strength_eq9_Pa']:.4g} Pa")
     print(f"{res['steps']} steps, {res['particle_steps']:.3g} particle-steps, {res['wall_time_s']:.1f} s; "
           f"wrote {args.out} and {', '.join(res.get('plots', []))}")

@@ -314,6 +314,7 @@ def _results(cfg, sim, vs, led, stretch, context, wall):
         "tensile_strength_coarse_Pa": float(pc[kk]) if len(pc) else math.nan,
         "phi_at_peak_coarse_over_phi_init": float(phic[kk] / stretch.phi_init) if len(pc) else math.nan,
         "coarse_window_steps": int(kc * (np.median(r["window_steps"][sel]) if sel.any() else 0)),
+        "window_steps": int(np.median(r["window_steps"][sel])) if sel.any() else 0,
         "steps": int(sim.step),
         "stretch_steps": int(sim.step - context["stage_steps"][idx]),
         "particle_steps": int(sim.step) * sim.n,
