@@ -120,6 +120,22 @@ def reduced_pressure(r, lo, hi, per_decade=20):
     return np.array(out)
 
 
+def ensemble_checks(runs, lo=0.01, hi=0.1, per_decade=10):
+    """Seed ensemble: the mean over runs of the bin-mean pressure in log-phi bins, then the slope of
+    log P against log phi and the level against Eq. 9 (geometric mean of P / Eq. 9 over the bins)."""
+    import granular_fw as gf
+    from granular_fw.physics import compressive_strength_eq9
+
+    ice = gf.material("ice")
+    e = np.logspace(np.log10(lo), np.log10(hi), int(round(per_decade * np.log10(hi / lo))) + 1)
+    mid = np.sqrt(e[1:] * e[:-1])
+    p = np.nanmean([reduced_pressure(r, lo, hi, per_decade) * mid**3 for r in runs], axis=0)
+    ok = np.isfinite(p) & (p > 0)
+    slope = float(np.polyfit(np.log(mid[ok]), np.log(p[ok]), 1)[0])
+    level = float(np.exp(np.mean(np.log(p[ok] / compressive_strength_eq9(ice, mid[ok])))))
+    return {"slope": slope, "level_over_eq9": level, "phi": mid.tolist(), "pressure": p.tolist(), "runs": len(runs)}
+
+
 def rate_ratio(fast, slow, lo, hi):
     """How much P(phi) changes between two compression rates over [lo, hi): the geometric mean over
     log-phi bins of P_fast / P_slow, and the standard error of that mean (bin-to-bin scatter)."""

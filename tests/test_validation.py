@@ -48,14 +48,15 @@ def _stretch(work, seed, phi_init):
 
 
 def test_compression_follows_phi_cubed_near_eq9(work):
+    """Seed ensemble (3 BCCAs, beta = 0.25): P ~ phi^3 over 0.01-0.1 within a factor 2 of Eq. 9."""
     import tensile_validation as tv
 
     import granular_fw as gf
     from granular_fw.physics import compressive_strength_eq9
 
-    (c,) = tv.compression_checks([_compress(work, 1, **SLOW)])
-    assert 2.4 <= c["slope"] <= 3.6, c  # P ~ phi^3 over 0.01-0.1
-    assert 0.5 <= c["level_over_eq9"] <= 2.0, c  # within a factor 2 of Eq. 9 with T19's E_roll
+    c = tv.ensemble_checks([_compress(work, seed, **SLOW) for seed in (1, 2, 3)], 0.01, 0.1)
+    assert 2.4 <= c["slope"] <= 3.6, c
+    assert 0.5 <= c["level_over_eq9"] <= 2.0, c  # E_roll of T19 Eq. 1 (W07's half value would double it)
     assert compressive_strength_eq9(gf.material("ice"), 0.1) == pytest.approx(474, rel=2e-3)
 
 
