@@ -209,19 +209,33 @@ def figures():
     os.makedirs(IMG, exist_ok=True)
     st = [json.load(open(f)) for f in sorted(glob.glob(os.path.join(RES, "stretch_*.json")))]
     if st:
-        # every run on one scale: P_x / Eq. 33(phi_init) against phi / phi_init
-        fig, ax = plt.subplots(figsize=(7, 4.6))
-        for r in st:
-            phi, px = _stretch_curve(r)
-            ls = "-" if r["config"]["n"] == 1024 else "--"
-            ax.plot(phi / r["phi_init"], px / r["eq33_prediction_Pa"], ls, lw=1, label=_label(r["config"] | {"phi_init": r["phi_init"]}))
-        ax.axvspan(0.35, 0.65, color="0.9", zorder=0, label=r"T19: peak near $\phi_{init}/2$ (0.35-0.65)")
-        ax.axhline(1.0, color="k", ls=":", lw=0.8)
-        ax.invert_xaxis()
-        ax.set_xlabel(r"$\phi / \phi_{init}$")
-        ax.set_ylabel(r"$P_x$ / Eq. 33 $(0.12 F_c r_0^{-2} \phi_{init}^{1.8})$")
-        ax.legend(fontsize=6, loc="lower center")
-        fig.tight_layout()
+        # every run on one scale, P_x / Eq. 33(phi_init) against phi / phi_init; a panel per phi_init
+        from granular_fw.protocol.tensile import coarsen_windows
+
+        groups = sorted({round(r["phi_init"], 2) for r in st})
+        fig, axes = plt.subplots(1, len(groups), figsize=(5.2 * len(groups), 4.4), sharey=True, squeeze=False)
+        styles = {(0.25, 0.1): "-", (1.0, 1.0): "--", (1.0, 0.1): ":"}
+        for ax, g in zip(axes[0], groups):
+            for r in (r for r in st if round(r["phi_init"], 2) == g):
+                c = r["config"]
+                phi, px = _stretch_curve(r)
+                col = f"C{c['seed'] - 1}"
+                ls = styles.get((c["beta"], c["v_b"]), "-.")
+                x, y = phi / r["phi_init"], px / r["eq33_prediction_Pa"]
+                ax.plot(x, y, ls, color=col, lw=0.5, alpha=0.5)
+                pm, phim, _ = coarsen_windows(px, phi, np.ones(len(px)), r["phi_init"])
+                ax.plot(phim / r["phi_init"], pm / r["eq33_prediction_Pa"], ls, color=col, lw=2,
+                        label=f"seed {c['seed']}, $v_b$ = {c['v_b'] * 100:g} cm/s, $\\beta$ = {c['beta']:g}")
+            ax.axvspan(0.35, 0.65, color="0.92", zorder=0)
+            ax.axhline(1.0, color="k", ls=":", lw=0.8)
+            ax.invert_xaxis()
+            ax.set_title(f"N = 1024, $\\phi_{{init}}$ = {g:g}", fontsize=9)
+            ax.set_xlabel(r"$\phi / \phi_{init}$ (grey: 0.35-0.65, T19's peak near $\phi_{init}/2$)")
+            ax.legend(fontsize=6, loc="lower center")
+        axes[0][0].set_ylabel(r"$P_x$ / Eq. 33 $(0.12 F_c r_0^{-2} \phi_{init}^{1.8})$")
+        fig.text(0.5, 0.005, "thin: 1e4-step windows; thick: merged to <= 10 % change of phi (T19 2.5, Fig. 3 right)",
+                 ha="center", fontsize=7)
+        fig.tight_layout(rect=(0, 0.03, 1, 1))
         fig.savefig(os.path.join(IMG, "tensile_px_phi.png"), dpi=130)
         plt.close(fig)
         # Fig. 9 analogue from the first slow run (or the first run)
