@@ -252,9 +252,15 @@ def test_compressed_state_serves_a_sweep(tmp_path):
     info = read_state_info(state_path(str(tmp_path / "st"), 0.2))
     assert 0.2 <= info["phi"] < 0.21
     path = state_path(str(tmp_path / "st"), SMALL["phi_init"])
-    res = run_tensile(TensileConfig(**SMALL, initial_state=path), out=str(tmp_path / "s.h5"), plots=False)
+    # the state's seed and target win over the configuration's
+    other = {**SMALL, "seed": 9, "phi_init": 0.3}
+    res = run_tensile(TensileConfig(**other, initial_state=path), out=str(tmp_path / "s.h5"), plots=False)
     for k in ("tensile_strength_Pa", "phi_at_peak", "phi_init", "steps", "contacts_end"):
         assert res[k] == ref[k], k
+    import h5py
+
+    with h5py.File(tmp_path / "s.h5") as h:
+        assert h["parameters"].attrs["config.seed"] == SMALL["seed"]
     assert res["stretch_steps"] < res["steps"]
     # a state made with other physics is refused, naming the setting
     with pytest.raises(ValueError, match="surface_energy"):

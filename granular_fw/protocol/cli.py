@@ -22,7 +22,7 @@ OPTIONS = [
     ("--window", "window", int, "stress averaging window [steps]"),
     ("--relax-steps", "relax_steps", int, "relaxation steps between compression and stretching"),
     ("--initial-state", "initial_state", str, "stretch a state saved by `granular-fw compress --states` "
-     "(skips the compression; phi_init is the state's)"),
+     "(skips the compression; seed, phi_init and compression settings are the state's)"),
 ]
 
 

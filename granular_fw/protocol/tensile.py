@@ -174,6 +174,10 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5", checkpoint_every: i
     model = cfg.model()
     dt = model.default_dt()
     state = read_state_info(cfg.initial_state, cfg) if cfg.initial_state else None
+    if state is not None:  # the run is that of the state: its seed, target and compression settings
+        cfg = attrs.evolve(cfg, seed=int(state["seed"]), phi_init=float(state["phi_target"]),
+                           compression_rate=float(state["compression_rate"]),
+                           max_speed_ratio=float(state["max_speed_ratio"]))
     window = cfg.stress_window(dt, None if state is None else float(state["phi"]))
     vs = VirialStress(every=window)
     led = EnergyLedger(every=window)
