@@ -1,8 +1,8 @@
 """Long physics validations (issue 4): run with ``python -m pytest -m validation tests/test_validation.py``.
 
 These rerun, from scratch, the N = 1024 runs behind docs/tensile.md (benchmarks/tensile_validation.py) and
-check them against T19 and Kataoka et al. 2013b. Cost on 2 cores: about 1.5 h in all; the compression at
-beta = 0.125 alone is ~7e6 steps.
+check them against T19 and Kataoka et al. 2013b. Cost: about 3e7 steps of N = 1024 in one process, ~2 h;
+the compressions dominate (3.5e6-7.4e6 steps per seed at beta = 0.25, 6.9e6 for seed 1 at beta = 0.125).
 
 One check is a documented discrepancy, marked ``xfail(strict=True)`` so that it reports if it ever starts
 to pass: at phi_init = 0.2 and N = 1024 the stress peak sits at phi = 0.60-0.67 phi_init, at or just past the
