@@ -136,10 +136,18 @@ def ensemble_checks(runs, lo=0.01, hi=0.1, per_decade=10):
     return {"slope": slope, "level_over_eq9": level, "phi": mid.tolist(), "pressure": p.tolist(), "runs": len(runs)}
 
 
-def rate_ratio(fast, slow, lo, hi):
+def ensemble_rate_ratio(fast_runs, slow_runs, lo, hi, per_decade=20):
+    """rate_ratio on the seed-mean pressures of two ensembles (same seeds, two rates)."""
+    a = ensemble_checks(fast_runs, lo, hi, per_decade)
+    b = ensemble_checks(slow_runs, lo, hi, per_decade)
+    return rate_ratio({"phi": a["phi"], "pressure": a["pressure"]}, {"phi": b["phi"], "pressure": b["pressure"]},
+                      lo, hi, per_decade=per_decade)
+
+
+def rate_ratio(fast, slow, lo, hi, per_decade=20):
     """How much P(phi) changes between two compression rates over [lo, hi): the geometric mean over
     log-phi bins of P_fast / P_slow, and the standard error of that mean (bin-to-bin scatter)."""
-    a, b = reduced_pressure(fast, lo, hi), reduced_pressure(slow, lo, hi)
+    a, b = reduced_pressure(fast, lo, hi, per_decade), reduced_pressure(slow, lo, hi, per_decade)
     ok = np.isfinite(a) & np.isfinite(b) & (a > 0) & (b > 0)
     if ok.sum() < 3:
         return np.nan, np.nan

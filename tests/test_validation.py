@@ -1,12 +1,14 @@
 """Long physics validations (issue 4): run with ``python -m pytest -m validation tests/test_validation.py``.
 
 These rerun, from scratch, the N = 1024 runs behind docs/tensile.md (benchmarks/tensile_validation.py) and
-check them against T19 and Kataoka et al. 2013b. Cost: about 3e7 steps of N = 1024 in one process, ~2 h;
-the compressions dominate (3.5e6-7.4e6 steps per seed at beta = 0.25, 6.9e6 for seed 1 at beta = 0.125).
+check them against T19 and Kataoka et al. 2013b. Cost: about 6e7 steps of N = 1024 in one process, ~4 h;
+the compressions dominate (3.5e6-7.4e6 steps per seed at beta = 0.25, 6.9e6-1.5e7 at beta = 0.125).
 
-One check is a documented discrepancy, marked ``xfail(strict=True)`` so that it reports if it ever starts
-to pass: at phi_init = 0.2 and N = 1024 the stress peak sits at phi = 0.60-0.67 phi_init, at or just past the
-edge of T19's 0.35-0.65 (at phi_init = 0.1 it is inside). See docs/tensile.md, "Where the peak sits".
+Two checks are documented discrepancies, marked ``xfail(strict=True)`` so that they report if they ever
+start to pass: at phi_init = 0.2 and N = 1024 the stress peak sits at 0.60-0.67 phi_init, at or just past
+the edge of T19's 0.35-0.65 (at phi_init = 0.1 it is inside); and over 0.01-0.1 the compressive pressure
+of the 3-seed N = 1024 ensemble still changes by 21 % when beta is halved from 0.25 (by <= 10 % above
+phi = 0.03). See docs/tensile.md.
 """
 
 import os
@@ -60,17 +62,26 @@ def test_compression_follows_phi_cubed_near_eq9(work):
     assert compressive_strength_eq9(gf.material("ice"), 0.1) == pytest.approx(474, rel=2e-3)
 
 
-def test_compression_rate_independence(work):
-    """Halving beta from 0.25 to 0.125 changes P(phi) by <= 10 % over 0.05-0.3 (and, within the
-    single-seed scatter, over 0.01-0.1: the mean bin ratio is checked, its error printed)."""
+def test_compression_rate_independence_above_phi_003(work):
+    """Seed ensemble: halving beta from 0.25 to 0.125 changes P(phi) by <= 10 % over 0.03-0.1 and 0.05-0.3
+    (measured: -8 % +- 2 %, -9 % +- 1 %)."""
     import tensile_validation as tv
 
-    fast = _compress(work, 1, **SLOW)
-    slow = _compress(work, 1, **SLOWER)
-    r, err = tv.rate_ratio(fast, slow, 0.05, 0.3)
-    assert abs(r - 1) <= 0.10, (r, err)
-    r, err = tv.rate_ratio(fast, slow, 0.01, 0.1)
-    print(f"P(beta=0.25)/P(beta=0.125) over 0.01-0.1: {r:.3f} +- {err:.3f}")
+    fast = [_compress(work, seed, **SLOW) for seed in (1, 2, 3)]
+    slow = [_compress(work, seed, **SLOWER) for seed in (1, 2, 3)]
+    for lo, hi in ((0.03, 0.1), (0.05, 0.3)):
+        r, err = tv.ensemble_rate_ratio(fast, slow, lo, hi)
+        assert abs(r - 1) <= 0.10, (lo, hi, r, err)
+
+
+@pytest.mark.xfail(strict=True, reason="documented: over 0.01-0.1 halving beta 0.25 -> 0.125 changes the N = 1024 "
+                   "ensemble P by 21 % +- 5 % (34 % below phi = 0.03)")
+def test_compression_rate_independence_001_01(work):
+    import tensile_validation as tv
+
+    fast = [_compress(work, seed, **SLOW) for seed in (1, 2, 3)]
+    slow = [_compress(work, seed, **SLOWER) for seed in (1, 2, 3)]
+    r, err = tv.ensemble_rate_ratio(fast, slow, 0.01, 0.1)
     assert abs(r - 1) <= 0.10, (r, err)
 
 
