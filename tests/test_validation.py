@@ -7,8 +7,8 @@ the compressions dominate (3.5e6-7.4e6 steps per seed at beta = 0.25, 6.9e6-1.5e
 Two checks are documented discrepancies, marked ``xfail(strict=True)`` so that they report if they ever
 start to pass: at phi_init = 0.2 and N = 1024 the stress peak sits at 0.60-0.67 phi_init, at or just past
 the edge of T19's 0.35-0.65 (at phi_init = 0.1 it is inside); and over 0.01-0.1 the compressive pressure
-of the 3-seed N = 1024 ensemble still changes by 21 % when beta is halved from 0.25 (by <= 10 % above
-phi = 0.03). See docs/tensile.md.
+of the 3-seed N = 1024 ensemble still changes when beta is halved from 0.25 (P_fast/P_slow = 0.79; 0.91
+above phi = 0.03). See docs/tensile.md.
 """
 
 import os
@@ -64,7 +64,7 @@ def test_compression_follows_phi_cubed_near_eq9(work):
 
 def test_compression_rate_independence_above_phi_003(work):
     """Seed ensemble: halving beta from 0.25 to 0.125 changes P(phi) by <= 10 % over 0.03-0.1 and 0.05-0.3
-    (measured: -8 % +- 2 %, -9 % +- 1 %)."""
+    (measured: P_fast/P_slow = 0.92 +- 0.02 and 0.91 +- 0.01)."""
     import tensile_validation as tv
 
     fast = [_compress(work, seed, **SLOW) for seed in (1, 2, 3)]
@@ -74,8 +74,8 @@ def test_compression_rate_independence_above_phi_003(work):
         assert abs(r - 1) <= 0.10, (lo, hi, r, err)
 
 
-@pytest.mark.xfail(strict=True, reason="documented: over 0.01-0.1 halving beta 0.25 -> 0.125 changes the N = 1024 "
-                   "ensemble P by 21 % +- 5 % (34 % below phi = 0.03)")
+@pytest.mark.xfail(strict=True, reason="documented: over 0.01-0.1 halving beta 0.25 -> 0.125 gives P_fast/P_slow = "
+                   "0.79 +- 0.05 for the N = 1024 ensemble (0.66 below phi = 0.03)")
 def test_compression_rate_independence_001_01(work):
     import tensile_validation as tv
 
