@@ -24,6 +24,10 @@ IMG = os.path.join(HERE, "..", "docs", "img")
 STATES = os.path.join(HERE, "results", "states")  # compressed states (large; not committed)
 
 
+def _state_dir(states_dir, n, seed, rate, beta):
+    return os.path.join(states_dir or STATES, f"n{n}_s{seed}_cv{rate}_b{beta}")
+
+
 def stretch(n, phi_init, seed, v_b=1.0, rate=1e-5, beta=0.25, out_dir=RES, threads=None, from_state=False,
             states_dir=None):
     from granular_fw.protocol.tensile import TensileConfig, read_state_info, run_tensile, state_path
@@ -31,7 +35,7 @@ def stretch(n, phi_init, seed, v_b=1.0, rate=1e-5, beta=0.25, out_dir=RES, threa
     os.makedirs(out_dir, exist_ok=True)
     state = None
     if from_state:  # the state written by `compress --states` with the same n, seed, rate and beta
-        state = state_path(os.path.join(states_dir or STATES, f"n{n}_s{seed}_cv{rate}_b{beta}"), phi_init)
+        state = state_path(_state_dir(states_dir, n, seed, rate, beta), phi_init)
     cfg = TensileConfig(n=n, phi_init=phi_init, seed=seed, boundary_speed=v_b, compression_rate=rate,
                         max_speed_ratio=beta, threads=threads, initial_state=state)
     tag = f"stretch_n{n}_phi{phi_init}_s{seed}_vb{v_b}" + (f"_cv{rate}_b{beta}" if from_state else "")
@@ -65,22 +69,13 @@ def compress(n, seed, rate, beta, target=0.3, out_dir=RES, window=5000, states=(
     tag = f"compress_n{n}_s{seed}_cv{rate}_b{beta}"
     t0 = time.perf_counter()
     res = run_compress(cfg, targets, out=os.path.join(out_dir, tag + ".h5"),
-                       states_dir=os.path.join(states_dir or STATES, f"n{n}_s{seed}_cv{rate}_b{beta}") if states else None)
+                       states_dir=_state_dir(states_dir, n, seed, rate, beta) if states else None)
     r = res["records"]
     out = {"phi": r["filling_factor"].tolist(), "pressure": r["pressure"].tolist(), "steps": res["steps"],
            "wall_time_s": time.perf_counter() - t0, "config": dict(n=n, seed=seed, rate=rate, beta=beta)}
     with open(os.path.join(out_dir, tag + ".json"), "w") as fh:
         json.dump(out, fh)
     return out
-
-
-def binned(phi, p, edges):
-    phi, p = np.asarray(phi), np.asarray(p)
-    out = []
-    for lo, hi in zip(edges[:-1], edges[1:]):
-        m = (phi >= lo) & (phi < hi)
-        out.append(np.mean(p[m]) if m.any() else np.nan)
-    return np.array(out)
 
 
 RATE_EDGES = np.array([0.01, 0.02, 0.03, 0.05, 0.1, 0.2])
@@ -108,16 +103,26 @@ def binned_ratio(r, edges, blocks=4):
     return np.array(mean), np.array(err)
 
 
-def reduced_pressure(r, lo, hi, per_decade=20):
-    """P / phi^3 in log-phi bins (``per_decade`` per decade) over [lo, hi): the bin mean of the window
-    pressures divided by the bin centre cubed. NaN where a bin has no window."""
-    phi, p = np.asarray(r["phi"]), np.asarray(r["pressure"])
+def _log_bins(lo, hi, per_decade):
+    """Edges and centres of log-phi bins, ``per_decade`` per decade, over [lo, hi)."""
     e = np.logspace(np.log10(lo), np.log10(hi), int(round(per_decade * np.log10(hi / lo))) + 1)
+    return e, np.sqrt(e[1:] * e[:-1])
+
+
+def reduced_pressure(r, lo, hi, per_decade=20):
+    """P / phi^3 in log-phi bins over [lo, hi): the bin mean of the window pressures divided by the bin
+    centre cubed. NaN where a bin has no window."""
+    phi, p = np.asarray(r["phi"]), np.asarray(r["pressure"])
+    e, mid = _log_bins(lo, hi, per_decade)
     out = []
-    for a, b in zip(e[:-1], e[1:]):
+    for a, b, c in zip(e[:-1], e[1:], mid):
         m = (phi >= a) & (phi < b)
-        out.append(np.mean(p[m]) / np.sqrt(a * b) ** 3 if m.any() else np.nan)
+        out.append(np.mean(p[m]) / c**3 if m.any() else np.nan)
     return np.array(out)
+
+
+def _ensemble_reduced(runs, lo, hi, per_decade):
+    return np.nanmean([reduced_pressure(r, lo, hi, per_decade) for r in runs], axis=0)
 
 
 def ensemble_checks(runs, lo=0.01, hi=0.1, per_decade=10):
@@ -127,32 +132,33 @@ def ensemble_checks(runs, lo=0.01, hi=0.1, per_decade=10):
     from granular_fw.physics import compressive_strength_eq9
 
     ice = gf.material("ice")
-    e = np.logspace(np.log10(lo), np.log10(hi), int(round(per_decade * np.log10(hi / lo))) + 1)
-    mid = np.sqrt(e[1:] * e[:-1])
-    p = np.nanmean([reduced_pressure(r, lo, hi, per_decade) * mid**3 for r in runs], axis=0)
+    mid = _log_bins(lo, hi, per_decade)[1]
+    p = _ensemble_reduced(runs, lo, hi, per_decade) * mid**3
     ok = np.isfinite(p) & (p > 0)
     slope = float(np.polyfit(np.log(mid[ok]), np.log(p[ok]), 1)[0])
     level = float(np.exp(np.mean(np.log(p[ok] / compressive_strength_eq9(ice, mid[ok])))))
     return {"slope": slope, "level_over_eq9": level, "phi": mid.tolist(), "pressure": p.tolist(), "runs": len(runs)}
 
 
-def ensemble_rate_ratio(fast_runs, slow_runs, lo, hi, per_decade=20):
-    """rate_ratio on the seed-mean pressures of two ensembles (same seeds, two rates)."""
-    a = ensemble_checks(fast_runs, lo, hi, per_decade)
-    b = ensemble_checks(slow_runs, lo, hi, per_decade)
-    return rate_ratio({"phi": a["phi"], "pressure": a["pressure"]}, {"phi": b["phi"], "pressure": b["pressure"]},
-                      lo, hi, per_decade=per_decade)
-
-
-def rate_ratio(fast, slow, lo, hi, per_decade=20):
-    """How much P(phi) changes between two compression rates over [lo, hi): the geometric mean over
-    log-phi bins of P_fast / P_slow, and the standard error of that mean (bin-to-bin scatter)."""
-    a, b = reduced_pressure(fast, lo, hi, per_decade), reduced_pressure(slow, lo, hi, per_decade)
+def _geometric_mean_ratio(a, b):
+    """Geometric mean over bins of a / b and the standard error of that mean (bin-to-bin scatter)."""
     ok = np.isfinite(a) & np.isfinite(b) & (a > 0) & (b > 0)
     if ok.sum() < 3:
         return np.nan, np.nan
     d = np.log(a[ok] / b[ok])
     return float(np.exp(d.mean())), float(np.exp(d.std(ddof=1) / np.sqrt(ok.sum())) - 1)
+
+
+def rate_ratio(fast, slow, lo, hi, per_decade=20):
+    """How much P(phi) changes between two compression rates over [lo, hi): the geometric mean over
+    log-phi bins of P_fast / P_slow, and its standard error."""
+    return _geometric_mean_ratio(reduced_pressure(fast, lo, hi, per_decade), reduced_pressure(slow, lo, hi, per_decade))
+
+
+def ensemble_rate_ratio(fast_runs, slow_runs, lo, hi, per_decade=20):
+    """rate_ratio on the seed-mean pressures of two ensembles (same seeds, two rates)."""
+    return _geometric_mean_ratio(_ensemble_reduced(fast_runs, lo, hi, per_decade),
+                                 _ensemble_reduced(slow_runs, lo, hi, per_decade))
 
 
 def compression_checks(runs):
