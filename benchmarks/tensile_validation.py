@@ -372,6 +372,7 @@ def main(argv=None):
     s.add_argument("--rate", type=float, default=1e-5)
     s.add_argument("--beta", type=float, default=0.25)
     s.add_argument("--from-state", action="store_true", help="stretch the state saved by `compress --states`")
+    s.add_argument("--threads", type=int, default=None)
     c = sub.add_parser("compress")
     c.add_argument("--n", type=int, default=1024)
     c.add_argument("--seed", type=int, default=1)
@@ -384,7 +385,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     if a.cmd == "stretch":
         for seed in a.seeds:
-            r = stretch(a.n, a.phi_init, seed, a.v_b, a.rate, a.beta, from_state=a.from_state)
+            r = stretch(a.n, a.phi_init, seed, a.v_b, a.rate, a.beta, threads=a.threads, from_state=a.from_state)
             print(seed, r["tensile_strength_Pa"], r["phi_at_peak_over_phi_init"], r["ratio_to_eq33"], r["wall_time_s"])
     elif a.cmd == "compress":
         r = compress(a.n, a.seed, a.rate, a.beta, a.target, states=a.states)

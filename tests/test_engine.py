@@ -123,9 +123,23 @@ def test_bad_arrays_are_refused():
         JKRDominikTielens(damping_coefficient=-1)
 
 
-def test_blow_up_is_reported_not_silent():
-    sim = scene()
+@pytest.mark.parametrize("field,value", [("v", np.inf), ("v", np.nan), ("x", np.inf), ("x", np.nan)])
+@pytest.mark.parametrize("boundary", ["open", "periodic"])
+def test_blow_up_is_reported_not_silent(field, value, boundary):
+    # an inf/NaN position forces a neighbour rebuild inside the run: it must raise, never bin garbage
+    bnd = "open" if boundary == "open" else gf.Periodic((40 * R0,) * 3)
+    sim = scene(boundary=bnd)
     sim.run(10)
-    sim.v[3, 0] = np.inf  # what an unstable step produces
+    getattr(sim, field)[3, 0] = value  # what an unstable step produces
     with pytest.raises(FloatingPointError, match="non-finite"):
         sim.run(10)
+
+
+def test_neighbour_list_refuses_non_finite_positions():
+    from granular_fw.engine.neighbor import build_pairs
+    x = np.zeros((4, 3))
+    x[:, 0] = np.arange(4) * 2 * R0
+    build_pairs(x, np.array([np.inf] * 3 + [0.0] * 3), 3 * R0)
+    x[2, 1] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        build_pairs(x, np.array([np.inf] * 3 + [0.0] * 3), 3 * R0)

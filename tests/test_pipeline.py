@@ -56,6 +56,26 @@ def test_h21_remap_rules():
     assert sim2.x[0, 1] < 0
 
 
+def test_wrap_crosses_several_images_in_one_call():
+    from granular_fw.boundary.periodic import wrap
+    L, rate = 2.0, 0.3
+    box = np.zeros(15)
+    box[0:3] = L
+    box[3:6] = 1 / L
+    box[6] = rate  # dL_x/dt
+    x = np.array([[3.5 * L + 0.1, -2.5 * L - 0.1, 0.2]])
+    v = np.array([[1.0, 1.0, 1.0]])
+    dk = wrap(0, x, v, box)
+    # x: 4 images back, v_x -> v_x - 4 dL/dt (Eq. 12 applied per image); y: 3 images forward, rate 0
+    assert x[0] == pytest.approx([-0.5 * L + 0.1, 0.5 * L - 0.1, 0.2], abs=1e-12)
+    assert v[0] == pytest.approx([1.0 - 4 * rate, 1.0, 1.0], rel=1e-14)
+    assert dk == pytest.approx(0.5 * ((1 - 4 * rate) ** 2 - 1), rel=1e-12)
+    # a runaway particle is left for the engine's finite check instead of looping forever
+    x = np.array([[np.inf, np.nan, 0.0]])
+    wrap(0, x, v, box)
+    assert np.isinf(x[0, 0]) and np.isnan(x[0, 1])
+
+
 def test_h21_straddling_pair_same_forces_and_virial():
     L = 20 * R0
     d = 2 * R0 - 0.5 * C.delta0

@@ -37,15 +37,22 @@ def wrap(i, x, v, box):
         if box[3 + a] > 0.0:
             L = box[a]
             h = 0.5 * L
-            while x[i, a] >= h:
-                x[i, a] -= L
+            xa = x[i, a]
+            if xa >= h or xa < -h:
+                if not np.isfinite(xa):
+                    continue  # left for the engine's finite check: an inf would never wrap in
+                # images crossed in one go (a loop of x -= L never ends for a runaway particle)
+                n = np.floor(xa / L + 0.5)
+                xa -= n * L
+                if xa >= h:  # rounding at the face
+                    xa -= L
+                    n += 1.0
+                elif xa < -h:
+                    xa += L
+                    n -= 1.0
+                x[i, a] = xa
                 vo = v[i, a]
-                v[i, a] -= box[6 + a]
-                dk += 0.5 * (v[i, a] * v[i, a] - vo * vo)
-            while x[i, a] < -h:
-                x[i, a] += L
-                vo = v[i, a]
-                v[i, a] += box[6 + a]
+                v[i, a] -= n * box[6 + a]
                 dk += 0.5 * (v[i, a] * v[i, a] - vo * vo)
     return dk
 

@@ -168,6 +168,10 @@ def _build_pairs_impl(x, box, rc):
     Returns (pi, pj, start) with start[i]:start[i+1] the rows whose first index is i.
     """
     n = x.shape[0]
+    for i in range(n):
+        for a in range(3):
+            if not np.isfinite(x[i, a]):
+                raise ValueError("positions must be finite to build the neighbour list")
     for a in range(3):
         if box[3 + a] > 0.0 and box[a] <= 2.0 * rc:
             raise ValueError("periodic box edge must exceed twice the neighbour cutoff")
