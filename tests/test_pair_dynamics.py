@@ -132,3 +132,40 @@ def test_h20_energy_balance_with_yields_and_breaking():
     b = _h20_scene(0.5)
     drift_half = np.max(np.abs(b["total"] - b["total"][0]))
     assert 3.0 <= drift / drift_half <= 5.5
+
+
+def test_unseeded_overlapping_start_equals_seeded_start():
+    """A pair that overlaps at t = 0 without ``contacts=`` is created at the first force pass. With no
+    relative velocity its previous overlap is its current one: no damping rate delta/dt, no kick, no
+    booked damping loss, so the run is bitwise the seeded run (ledger included)."""
+    model = gf.JKRDominikTielens(material="ice", damping_coefficient=0.1)
+    c = model.constants
+    x = [[0, 0, 0], [2 * c.r0 - 0.5 * c.delta0, 0, 0]]
+    runs = []
+    for contacts in ([(0, 1)], None):
+        led = EnergyLedger(every=50)
+        sim = gf.Simulation(x, model=model, contacts=contacts, observers=[led]).run(2000)
+        runs.append((sim, led.as_arrays()))
+    (a, la), (b, lb) = runs
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.v, b.v)
+    assert lb["dissipated_damping"][0] == 0.0
+    for k in la:
+        assert np.array_equal(la[k], lb[k]), k
+
+
+def test_unseeded_start_damping_rate_is_the_normal_velocity():
+    """Created at t = 0 at equilibrium, separating at v_rel: the initial force pass has no step behind it, so the
+    rate is 0 as for a seeded contact (it was delta/dt, 52 m/s here: a spurious kick). After one step
+    the backward difference of Eq. 5's d delta/dt is the real normal velocity, -v_rel."""
+    from granular_fw.contact.jkr_dt import H_RATE
+
+    model = gf.JKRDominikTielens(material="ice", damping_coefficient=0.1)
+    c = model.constants
+    v_rel = 0.3
+    x = [[0, 0, 0], [2 * c.r0 - c.delta0, 0, 0]]  # at the JKR equilibrium: no force yet
+    v = [[-0.5 * v_rel, 0, 0], [0.5 * v_rel, 0, 0]]
+    sim = gf.Simulation(x, v, model=model)
+    sim.prime()
+    assert sim.hist[sim.touching == 1][0, H_RATE] == 0.0
+    sim.run(1)
+    assert sim.hist[sim.touching == 1][0, H_RATE] == pytest.approx(-v_rel, rel=1e-3)

@@ -339,11 +339,13 @@ class JKRDominikTielens(ContactModel):
                 if touching == 2:
                     delta_old = delta  # seeded contact: no approach speed
                 else:
-                    # overlap at the start of this step, from the relative displacement dt * dv
+                    # overlap at the start of this step, from the relative displacement dt * dv. Not
+                    # clamped at 0: a pair that already overlaps at t = 0 then gets its real normal
+                    # velocity as damping rate, not delta/dt (a spurious kick and loss ~ 1/dt)
                     ex = dx - dt * dvx
                     ey = dy - dt * dvy
                     ez = dz - dt * dvz
-                    delta_old = min(2.0 * p.r0 - math.sqrt(ex * ex + ey * ey + ez * ez), 0.0)
+                    delta_old = 2.0 * p.r0 - math.sqrt(ex * ex + ey * ey + ez * ez)
                 if LEDGER:
                     # snap-in from a = 0 (0.8466 F_c delta_c at delta = 0), less the work of the new
                     # force during this step (trapezoid, half the step): keeps the ledger exact
