@@ -165,11 +165,14 @@ class Simulation:
         self._params = self.model.params()
 
     def _rebuild(self):
-        # an unstable step leaves inf/NaN positions; binning them into cells is undefined behaviour
-        self._check_finite()
-        (self.pi, self.pj, self.pstart, self.touching, self.hist, self.fc, self.ti, self.tj,
-         self.inc_start, self.inc) = self._rebuild_fn(self.x, self.box, self.rc, self.pi, self.pj, self.pstart,
-                                                      self.touching, self.hist, self.fc, self.ti, self.tj)
+        try:
+            (self.pi, self.pj, self.pstart, self.touching, self.hist, self.fc, self.ti, self.tj,
+             self.inc_start, self.inc) = self._rebuild_fn(self.x, self.box, self.rc, self.pi, self.pj, self.pstart,
+                                                          self.touching, self.hist, self.fc, self.ti, self.tj)
+        except ValueError:
+            # the neighbour build refuses inf/NaN positions (what an unstable step leaves): say why
+            self._check_finite()
+            raise
         self.disp[:] = 0.0
         self.box_ref[:] = self.box
         self.counters[builder.C_REBUILDS] += 1

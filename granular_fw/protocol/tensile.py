@@ -306,6 +306,7 @@ def _results(cfg, sim, vs, led, stretch, context, wall):
     pred = float(tensile_strength_eq33(mat, stretch.phi_init))
     pc, phic, kc = coarsen_windows(px, phi, r["window_steps"][sel], stretch.phi_init)
     kk = int(np.argmax(pc)) if len(pc) else 0
+    window = float(np.median(r["window_steps"][sel])) if sel.any() else 0.0
     return {
         "phi_init": float(stretch.phi_init),
         "tensile_strength_Pa": pmax,
@@ -317,8 +318,8 @@ def _results(cfg, sim, vs, led, stretch, context, wall):
         # the same with windows merged up to a 10 % change of phi (T19 Fig. 3 right)
         "tensile_strength_coarse_Pa": float(pc[kk]) if len(pc) else math.nan,
         "phi_at_peak_coarse_over_phi_init": float(phic[kk] / stretch.phi_init) if len(pc) else math.nan,
-        "coarse_window_steps": int(kc * (np.median(r["window_steps"][sel]) if sel.any() else 0)),
-        "window_steps": int(np.median(r["window_steps"][sel])) if sel.any() else 0,
+        "coarse_window_steps": int(kc * window),
+        "window_steps": int(window),
         "steps": int(sim.step),
         "stretch_steps": int(sim.step - context["stage_steps"][idx]),
         "particle_steps": int(sim.step) * sim.n,
