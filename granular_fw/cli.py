@@ -60,6 +60,12 @@ def build_parser():
         _proto = None
     if _proto is not None:
         _proto(sub)
+    try:
+        from .sweep.cli import register as _sweep
+    except ImportError:
+        _sweep = None
+    if _sweep is not None:
+        _sweep(sub)
     return p
 
 

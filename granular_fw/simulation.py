@@ -225,7 +225,7 @@ class Simulation:
 
     # ------------------------------------------------------------------ running
     def run(self, steps: int, progress=None) -> "Simulation":
-        """Advance ``steps`` steps; observers fire at multiples of their ``every``."""
+        """Advance ``steps`` steps; observers fire every ``every`` steps from their ``origin``."""
         steps = int(steps)
         if steps < 0:
             raise ValueError(f"steps must be >= 0, got {steps}")
@@ -234,11 +234,11 @@ class Simulation:
         while self.step < end:
             k = end - self.step
             for o in self.observers:
-                k = min(k, o.every - self.step % o.every)
+                k = min(k, o.due_in(self.step))
             self._call(k, 0)
             self._check_finite()
             for o in self.observers:
-                if self.step % o.every == 0:
+                if o.due_in(self.step) == o.every:
                     o.observe(self)
             if progress is not None:
                 progress(self)

@@ -168,13 +168,29 @@ def test_percolation_refusal():
         run_stages(sim, [Stretch(boundary_speed=0.1, grid=100)])
 
 
-def test_fast_stretch_warns():
+def test_fast_stretch_warns_and_dynamic_is_refused():
+    """Between 0.3 c_s,eff and c_s,eff: a warning and quasi_static False; at or above: refused, naming
+    both speeds, unless allow_dynamic."""
+    from granular_fw.physics import sound_speed_eq10
+    from granular_fw.protocol.stages import DynamicStretchError
+
     x, bonds, Lx = branched_chain()
     sim = gf.Simulation(x, model=MODEL, boundary=gf.Periodic((Lx, 12 * R0, 12 * R0)), contacts=bonds)
     sim.prime()
-    st = Stretch(boundary_speed=50.0, grid=100)
+    cs = float(sound_speed_eq10(MODEL.material, sim.filling_factor()))
+    st = Stretch(boundary_speed=0.5 * cs, grid=100)
     with pytest.warns(PhysicsWarning, match="c_s,eff"):
         st.start(sim, {})
+    assert not st.quasi_static and st.speed_ratio == pytest.approx(0.5)
+    with pytest.raises(DynamicStretchError, match=r"v_b = .* m/s .* c_s,eff = .* m/s"):
+        Stretch(boundary_speed=1.5 * cs, grid=100).start(sim, {})
+    st = Stretch(boundary_speed=1.5 * cs, grid=100, allow_dynamic=True)
+    with pytest.warns(PhysicsWarning):
+        st.start(sim, {})
+    assert not st.quasi_static
+    st = Stretch(boundary_speed=0.1 * cs, grid=100)
+    st.start(sim, {})
+    assert st.quasi_static
 
 
 SMALL = dict(n=32, phi_init=0.25, compression_rate=3e-4, boundary_speed=2.0, seed=4, window=1000)

@@ -18,13 +18,26 @@ class Observer(abc.ABC):
     channels: ClassVar[frozenset] = frozenset()
     #: period in steps (instances set it)
     every: int = 1000
+    #: the step the period counts from: the observer fires when (step - origin) % every == 0. A protocol
+    #: stage sets it to its first step (:meth:`restart_windows`), so windows start with the stage
+    origin: int = 0
+
+    def due_in(self, step: int) -> int:
+        """Steps from ``step`` to the next firing (``every`` when it fires at ``step``)."""
+        return self.every - (step - self.origin) % self.every
+
+    def restart_windows(self, sim) -> None:
+        """Close the running window at ``sim.step`` and count the next ones from there."""
+        if (sim.step - self.origin) % self.every:
+            self.observe(sim)
+        self.origin = sim.step
 
     def attach(self, sim) -> None:
         """Called once when the simulation is built (after the initial force evaluation)."""
 
     @abc.abstractmethod
     def observe(self, sim) -> None:
-        """Called at every step that is a multiple of ``every`` (and at step 0)."""
+        """Called every ``every`` steps counted from ``origin`` (and at the first step)."""
 
     def close(self, sim) -> None:
         """Called by :meth:`Simulation.close` and at the end of a protocol."""

@@ -31,6 +31,7 @@ class EnergyLedger(Observer):
     name: ClassVar[str] = "energy_ledger"
     channels: ClassVar[frozenset] = frozenset({"ledger"})
     every: int = attrs.field(default=1000, validator=_every)
+    origin: int = 0
     records: dict = attrs.field(factory=dict)
 
     def observe(self, sim):
@@ -53,7 +54,11 @@ class EnergyLedger(Observer):
         return float(np.max(np.abs(tot - tot[0])) / max(scale, 1e-300))
 
     def state_dict(self):
-        return {k: np.asarray(v) for k, v in self.records.items()}
+        out = {k: np.asarray(v) for k, v in self.records.items()}
+        out["_origin"] = np.asarray(self.origin)
+        return out
 
     def load_state_dict(self, state):
+        state = dict(state)
+        self.origin = int(state.pop("_origin", 0))
         self.records = {k: list(np.asarray(v).tolist()) for k, v in state.items()}

@@ -30,6 +30,7 @@ class VirialStress(Observer):
     channels: ClassVar[frozenset] = frozenset({"virial"})
     every: int = attrs.field(default=10_000, validator=_every)
     max_phi_change: float = 0.1
+    origin: int = 0
     records: dict = attrs.field(factory=dict)
     _last_phi: float = attrs.field(default=math.nan, alias="_last_phi")
 
@@ -60,9 +61,11 @@ class VirialStress(Observer):
     def state_dict(self):
         out = {k: np.asarray(v) for k, v in self.records.items()}
         out["_last_phi"] = np.asarray(self._last_phi)
+        out["_origin"] = np.asarray(self.origin)
         return out
 
     def load_state_dict(self, state):
         state = dict(state)
         self._last_phi = float(state.pop("_last_phi", math.nan))
+        self.origin = int(state.pop("_origin", 0))
         self.records = {k: [np.asarray(x) if np.ndim(x) else x.item() if hasattr(x, "item") else x for x in np.asarray(v)] for k, v in state.items()}

@@ -14,13 +14,16 @@ OPTIONS = [
     ("--gamma", "surface_energy", float, "surface energy [J m^-2]"),
     ("--xi-crit", "critical_rolling_displacement", "length", "critical rolling displacement, e.g. 8A or 0.8nm"),
     ("--k-n", "damping_coefficient", float, "normal damping coefficient k_n (T19 Eq. 5)"),
-    ("--v-b", "boundary_speed", float, "stretching boundary speed [m/s]"),
+    ("--v-b", "boundary_speed", float, "stretching boundary speed [m/s] (default: --v-b-ratio x c_s,eff(phi_init))"),
+    ("--v-b-ratio", "boundary_speed_ratio", float, "default v_b in units of c_s,eff(phi_init), T19 Eq. 10 (default 0.2)"),
+    ("--allow-dynamic", "allow_dynamic", "flag", "permit v_b >= c_s,eff (the run then measures inertia, not strength)"),
     ("--compression-rate", "compression_rate", float, "compression rate C_v (dL/dt = -C_v L / t_c)"),
     ("--max-speed-ratio", "max_speed_ratio", float, "cap on the compression face speed in units of c_s,eff"),
     ("--seed", "seed", int, "BCCA seed"),
     ("--threads", "threads", int, "numba threads"),
     ("--window", "window", int, "stress averaging window [steps]"),
-    ("--relax-steps", "relax_steps", int, "relaxation steps between compression and stretching"),
+    ("--relax-steps", "relax_steps", int, "relaxation steps between compression and stretching "
+     "(default: half a sound crossing, L0 / (2 c_s,eff), in whole windows; 0: none)"),
     ("--initial-state", "initial_state", str, "stretch a state saved by `granular-fw compress --states` "
      "(skips the compression; seed, phi_init and compression settings are the state's)"),
 ]
@@ -51,7 +54,10 @@ def _config(args):
 def _add_options(sp):
     sp.add_argument("--config", help="TOML file with any of the options (unknown keys are errors)")
     for flag, key, typ, hlp in OPTIONS:
-        sp.add_argument(flag, dest=key, type=str if typ == "length" else typ, default=None, help=hlp)
+        if typ == "flag":
+            sp.add_argument(flag, dest=key, action="store_const", const=True, default=None, help=hlp)
+        else:
+            sp.add_argument(flag, dest=key, type=str if typ == "length" else typ, default=None, help=hlp)
 
 
 def _cmd_tensile(args):
@@ -59,8 +65,18 @@ def _cmd_tensile(args):
     from .tensile import run_tensile
 
     cfg = _config(args)
+    cfg.check()  # refuse a dynamic stretch before building anything
+    print(f"stretching at v_b = {cfg.resolved_boundary_speed():.4g} m/s = "
+          f"{cfg.resolved_boundary_speed() / cfg.sound_speed():.3g} c_s,eff(phi_init = {cfg.phi_init:g}) = "
+          f"{cfg.sound_speed():.4g} m/s ({'given' if cfg.boundary_speed is not None else 'default ratio'})",
+          flush=True)
     res = run_tensile(cfg, out=args.out, checkpoint_every=args.checkpoint_every, resume=not args.fresh)
     pred = res["eq33_prediction_Pa"]
+    qs = "quasi-static" if res["quasi_static"] else "NOT QUASI-STATIC (quasi_static: false)"
+    print(f"[{qs}] v_b = {res['boundary_speed_m_s']:.4g} m/s = {res['boundary_speed_over_sound_speed']:.3g} c_s,eff; "
+          f"compression face <= {res['compression_max_face_over_sound_speed']:.3g} c_s,eff (cap "
+          f"{res['compression_speed_cap']:g}); {res['window_steps']}-step windows; relax {res['relax_steps']} steps; "
+          f"stopped: {res['stop_reason']}")
     print(f"tensile strength P_max = {res['tensile_strength_coarse_Pa']:.4g} Pa at "
           f"{res['phi_at_peak_coarse_over_phi_init']:.3f} phi_init (windows of {res['coarse_window_steps']} steps, "
           f"phi changing <= 10 % in each: T19 section 2.5); ratio to Eq. 33 {res['tensile_strength_coarse_Pa'] / pred:.3f}")

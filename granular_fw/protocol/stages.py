@@ -47,6 +47,8 @@ class Compress(Protocol):
     grid: int = attrs.field(default=100, validator=_pos_int)
     reached: list = attrs.field(factory=list)
     start_step: int = 0
+    #: the largest face speed |dL/dt|/2 over c_s,eff(phi) seen at any update (the cap is max_speed_ratio)
+    max_face_ratio: float = 0.0
 
     @targets.validator
     def _t(self, attribute, value):
@@ -79,6 +81,7 @@ class Compress(Protocol):
         _set_rates(sim, strain=(r, r, r))
         cs = float(sound_speed_eq10(sim.model.material, sim.filling_factor()))
         face = 0.5 * abs(r) * sim.box[0]
+        self.max_face_ratio = max(self.max_face_ratio, face / cs)
         # c_s,eff describes a network that spans the box; before the aggregate touches its images
         # there is nothing to propagate sound across, so only then is a fast face a problem
         if face > 0.3 * cs and not context.get("_warned_compress"):
@@ -106,11 +109,12 @@ class Compress(Protocol):
         sim.box[6:9] = 0.0
 
     def state_dict(self):
-        return {"reached": list(self.reached), "start_step": self.start_step}
+        return {"reached": list(self.reached), "start_step": self.start_step, "max_face_ratio": self.max_face_ratio}
 
     def load_state_dict(self, state):
         self.reached = list(state.get("reached", []))
         self.start_step = int(state.get("start_step", 0))
+        self.max_face_ratio = float(state.get("max_face_ratio", 0.0))
 
 
 @attrs.define
@@ -137,28 +141,64 @@ class Relax(Protocol):
         self.start_step = int(state.get("start_step", 0))
 
 
+def stretch_stop(px, phi, counts, grid, phi_init, stop_stress_ratio=0.2, stop_windows=3,
+                 transient_phi_ratio=0.9, decision_phi_ratio=0.8, smooth=3):
+    """The stop rule of :class:`Stretch` on the window series of the stretch so far (pure, for tests).
+
+    Only full windows (``counts == grid``) that end at phi <= ``transient_phi_ratio`` phi_init count: a
+    partial window or the start transient never enters. The reference peak is the largest median of
+    ``smooth`` consecutive counting windows, so one noisy window cannot set it. The run stops once the
+    last ``stop_windows`` counting windows all lie below ``stop_stress_ratio`` x that peak, and never
+    before phi <= ``decision_phi_ratio`` phi_init. Returns (stop, reference peak)."""
+    px, phi, counts = (np.asarray(a, float) for a in (px, phi, counts))
+    ok = (counts == grid) & (phi <= transient_phi_ratio * phi_init)
+    p = px[ok]
+    if len(p) < max(smooth, stop_windows) or not len(phi) or phi[-1] > decision_phi_ratio * phi_init:
+        return False, math.nan
+    med = np.median(np.lib.stride_tricks.sliding_window_view(p, smooth), axis=1)
+    peak = float(med.max())
+    if not peak > 0:
+        return False, peak
+    return bool(np.all(p[-stop_windows:] < stop_stress_ratio * peak)), peak
+
+
 @attrs.define
 class Stretch(Protocol):
     """One-direction stretching by moving periodic boundaries (T19 section 2.4): the x faces move out at
-    ``boundary_speed`` v_b, L_x = L0 + 2 v_b t (Eq. 11), y and z fixed. Decisions every ``grid`` steps,
-    which should equal the stress window. Stops at phi <= ``stop_phi_ratio`` phi_init, or once the
-    window-averaged P_x has fallen below ``stop_stress_ratio`` of its maximum (after the peak)."""
+    ``boundary_speed`` v_b, L_x = L0 + 2 v_b t (Eq. 11), y and z fixed. Decisions every ``grid`` steps
+    counted from the stage's first step, which should equal the stress window (the virial observer's
+    windows start with the stage). Stops at phi <= ``stop_phi_ratio`` phi_init, or by
+    :func:`stretch_stop` once P_x has fallen well below its peak.
+
+    v_b >= c_s,eff(phi_init) (T19 Eq. 10) is refused unless ``allow_dynamic``; above
+    ``quasi_static_ratio`` c_s,eff it warns and ``quasi_static`` is False."""
 
     name: ClassVar[str] = "stretch"
     boundary_speed: float = attrs.field(default=0.1, converter=float)
     grid: int = attrs.field(default=10_000, validator=_pos_int)
     stop_phi_ratio: float = 0.35
     stop_stress_ratio: float = 0.2
+    stop_windows: int = 3
+    transient_phi_ratio: float = 0.9
+    decision_phi_ratio: float = 0.8
+    quasi_static_ratio: float = 0.3
+    allow_dynamic: bool = False
     check_percolation: bool = True
     phi_init: float = math.nan
     start_step: int = 0
     peak: float = -math.inf
     peak_phi: float = math.nan
+    speed_ratio: float = math.nan
+    stop_reason: str = ""
 
     @boundary_speed.validator
     def _v(self, attribute, value):
         if not (value > 0 and math.isfinite(value)):
             raise ValueError(f"boundary_speed v_b must be > 0 [m/s], got {value!r}")
+
+    @property
+    def quasi_static(self) -> bool:
+        return bool(self.speed_ratio <= self.quasi_static_ratio)
 
     def start(self, sim, context):
         from ..aggregates import percolates
@@ -171,37 +211,68 @@ class Stretch(Protocol):
                 "a free cluster apart and measure no tensile strength. Compress to a higher phi_init or use "
                 "more monomers so the aggregate touches its periodic images.")
         self.phi_init = sim.filling_factor()
-        self.start_step = sim.step
         cs = float(sound_speed_eq10(sim.model.material, self.phi_init))
-        if self.boundary_speed > 0.3 * cs:
-            warnings.warn(
-                f"v_b = {self.boundary_speed:.3g} m/s exceeds 0.3 c_s,eff = {0.3 * cs:.3g} m/s at phi = "
-                f"{self.phi_init:.3g} (T19 Eq. 10): stretching is not quasi-static", PhysicsWarning, stacklevel=2)
+        self.speed_ratio = self.boundary_speed / cs
+        check_boundary_speed(self.boundary_speed, cs, self.phi_init, self.allow_dynamic, self.quasi_static_ratio)
+        self.start_step = sim.step
         _set_rates(sim, speed=(2.0 * self.boundary_speed, 0.0, 0.0))
 
     def done(self, sim, context):
         vs = context.get("virial")
         phi = sim.filling_factor()
         if vs is not None and vs.records.get("step") and vs.records["step"][-1] == sim.step and sim.step > self.start_step:
-            px = vs.records["tensile_stress"][-1]
-            if px > self.peak:
-                self.peak = float(px)
-                self.peak_phi = float(vs.records["filling_factor"][-1])
-            elif self.peak > 0 and px < self.stop_stress_ratio * self.peak:
+            r = vs.records
+            k0 = int(np.searchsorted(np.asarray(r["step"]), self.start_step, side="right"))
+            px, ph, cnt = r["tensile_stress"][k0:], r["filling_factor"][k0:], r["window_steps"][k0:]
+            if cnt[-1] == self.grid and ph[-1] <= self.transient_phi_ratio * self.phi_init and px[-1] > self.peak:
+                self.peak, self.peak_phi = float(px[-1]), float(ph[-1])
+            stop, _ = stretch_stop(px, ph, cnt, self.grid, self.phi_init, self.stop_stress_ratio,
+                                   self.stop_windows, self.transient_phi_ratio, self.decision_phi_ratio)
+            if stop:
+                self.stop_reason = (f"P_x stayed below {self.stop_stress_ratio} x its peak for "
+                                    f"{self.stop_windows} windows")
                 return True
-        return phi <= self.stop_phi_ratio * self.phi_init
+        if phi <= self.stop_phi_ratio * self.phi_init:
+            self.stop_reason = f"phi reached {self.stop_phi_ratio} phi_init"
+            return True
+        return False
 
     def finish(self, sim, context):
         _set_rates(sim)
         sim.box[6:9] = 0.0
 
     def state_dict(self):
-        return {"phi_init": self.phi_init, "start_step": self.start_step, "peak": self.peak, "peak_phi": self.peak_phi}
+        return {"phi_init": self.phi_init, "start_step": self.start_step, "peak": self.peak,
+                "peak_phi": self.peak_phi, "speed_ratio": self.speed_ratio, "stop_reason": self.stop_reason}
 
     def load_state_dict(self, state):
         for k in ("phi_init", "peak", "peak_phi"):
             setattr(self, k, float(state[k]))
+        self.speed_ratio = float(state.get("speed_ratio", math.nan))
+        self.stop_reason = str(state.get("stop_reason", ""))
         self.start_step = int(state["start_step"])
+
+
+class DynamicStretchError(ValueError):
+    """v_b at or above the effective sound speed: the run would measure inertia, not strength."""
+
+
+def check_boundary_speed(v_b, sound_speed, phi, allow_dynamic=False, quasi_static_ratio=0.3):
+    """Refuse v_b >= c_s,eff unless ``allow_dynamic``; warn above ``quasi_static_ratio`` c_s,eff.
+    Returns v_b / c_s,eff."""
+    ratio = v_b / sound_speed
+    if ratio >= 1.0 and not allow_dynamic:
+        raise DynamicStretchError(
+            f"boundary_speed v_b = {v_b:.4g} m/s is at or above the effective sound speed c_s,eff = "
+            f"{sound_speed:.4g} m/s at phi_init = {phi:.4g} (T19 Eq. 10): the stretch would measure inertia, "
+            f"not strength. Allowed: v_b < c_s,eff (quasi-static below {quasi_static_ratio} c_s,eff = "
+            f"{quasi_static_ratio * sound_speed:.4g} m/s), or pass allow_dynamic (--allow-dynamic)")
+    if ratio > quasi_static_ratio:
+        warnings.warn(
+            f"v_b = {v_b:.4g} m/s = {ratio:.3g} c_s,eff exceeds {quasi_static_ratio} c_s,eff = "
+            f"{quasi_static_ratio * sound_speed:.4g} m/s at phi = {phi:.4g} (T19 Eq. 10): stretching is not "
+            f"quasi-static (results carry quasi_static = false)", PhysicsWarning, stacklevel=3)
+    return ratio
 
 
 def run_stages(sim, stages, context=None, checkpoint=None, checkpoint_every=None, first_stage=0, resumed=False,
@@ -218,11 +289,13 @@ def run_stages(sim, stages, context=None, checkpoint=None, checkpoint_every=None
             if "on_stage_start" in context:
                 context["on_stage_start"](sim, idx)
         while True:
-            if sim.step % st.grid == 0:  # decisions only on the grid: identical after a resume
+            # decisions on the stage's own grid, counted from its first step: identical after a resume
+            off = (sim.step - getattr(st, "start_step", 0)) % st.grid
+            if off == 0:
                 st.update(sim, context)
                 if st.done(sim, context):
                     break
-            k = st.grid - sim.step % st.grid
+            k = st.grid - off
             if checkpoint_every:
                 k = min(k, checkpoint_every - sim.step % checkpoint_every)
             sim.run(k)

@@ -51,12 +51,20 @@ class TensileConfig:
     critical_rolling_displacement: float | None = None
     damping_coefficient: float = attrs.field(default=0.01, converter=float, validator=_in(0, 10, "k_n", "", open_lo=False))
     n: int = attrs.field(default=1024, validator=_pow2)
-    # T19's fiducial phi_init; v_b = 0.23 c_s,eff(0.1) keeps the stretch quasi-static and the run short
+    # T19's fiducial phi_init
     phi_init: float = attrs.field(default=0.1, converter=float, validator=_in(0, 0.6, "phi_init"))
-    boundary_speed: float = attrs.field(default=0.5, converter=float, validator=_in(0, 100, "v_b", "m/s"))
+    # v_b: None = boundary_speed_ratio x c_s,eff(phi_init) of this material, r0, gamma and xi_crit (T19
+    # Eq. 10); 0.2 gives the same P_max as 0.1 (docs/tensile.md, "Defaults that follow the physics")
+    boundary_speed: float | None = attrs.field(
+        default=None, converter=attrs.converters.optional(float), validator=attrs.validators.optional(_in(0, 100, "v_b", "m/s")))
+    boundary_speed_ratio: float = attrs.field(default=0.2, converter=float, validator=_in(0, 1, "v_b / c_s,eff"))
+    allow_dynamic: bool = attrs.field(default=False, converter=bool)  # permit v_b >= c_s,eff
     compression_rate: float = attrs.field(default=1e-4, converter=float, validator=_in(0, 1e-2, "C_v"))
+    # the compression face speed stays below max_speed_ratio x c_s,eff(phi) at the current phi
     max_speed_ratio: float = attrs.field(default=1.0, converter=float, validator=_in(0, 10, "beta"))
-    relax_steps: int = 0
+    # steps at fixed box between compression and stretch; None: half a sound crossing L0 / (2 c_s,eff),
+    # rounded up to whole stress windows, so the stretch starts from a settled state
+    relax_steps: int | None = None
     window: int | None = None
     seed: int = 1
     threads: int | None = None
@@ -75,13 +83,44 @@ class TensileConfig:
             over["critical_rolling_displacement"] = self.critical_rolling_displacement
         return JKRDominikTielens(material=_material(self.material, **over), damping_coefficient=self.damping_coefficient)
 
+    def sound_speed(self, phi_init: float | None = None) -> float:
+        """c_s,eff(phi_init) of this run's material (T19 Eq. 10) [m/s]."""
+        from ..physics import sound_speed_eq10
+
+        return float(sound_speed_eq10(self.model().material, self.phi_init if phi_init is None else phi_init))
+
+    def resolved_boundary_speed(self, phi_init: float | None = None) -> float:
+        """v_b [m/s]: the given one, or boundary_speed_ratio x c_s,eff(phi_init)."""
+        if self.boundary_speed is not None:
+            return float(self.boundary_speed)
+        return self.boundary_speed_ratio * self.sound_speed(phi_init)
+
     def stress_window(self, dt: float, phi_init: float | None = None) -> int:
         """Steps per averaging window: 10^4 (T19 Fig. 3 left) or fewer, so that phi changes by at most
         10 % within a window while stretching (T19 section 2.5)."""
         if self.window is not None:
             return int(self.window)
-        n_phi = 0.1 * self.box_edge(phi_init) / (2.0 * self.boundary_speed * dt)
+        n_phi = 0.1 * self.box_edge(phi_init) / (2.0 * self.resolved_boundary_speed(phi_init) * dt)
         return int(max(100, min(10_000, 100 * math.floor(n_phi / 100))))
+
+    def relax_length(self, dt: float, window: int, phi_init: float | None = None) -> int:
+        """Relax steps: the given number, or half a sound crossing L0 / (2 c_s,eff) in whole windows."""
+        if self.relax_steps is not None:
+            return int(self.relax_steps)
+        n = self.box_edge(phi_init) / (2.0 * self.sound_speed(phi_init) * dt)
+        return int(window * max(1, math.ceil(n / window)))
+
+    def check(self, phi_init: float | None = None) -> float:
+        """Refuse settings before the first step (v_b >= c_s,eff without allow_dynamic); warn when the
+        stretch is not quasi-static. Returns v_b / c_s,eff."""
+        from .stages import check_boundary_speed
+
+        phi = self.phi_init if phi_init is None else phi_init
+        if self.relax_steps is not None and not (isinstance(self.relax_steps, int) and self.relax_steps >= 0):
+            raise ValueError(f"relax_steps must be an integer >= 0 (or None for auto), got {self.relax_steps!r}")
+        if self.window is not None and not (isinstance(self.window, int) and self.window >= 1):
+            raise ValueError(f"window must be an integer >= 1 [steps] (or None for auto), got {self.window!r}")
+        return check_boundary_speed(self.resolved_boundary_speed(phi), self.sound_speed(phi), phi, self.allow_dynamic)
 
     def box_edge(self, phi_init: float | None = None) -> float:
         phi = self.phi_init if phi_init is None else phi_init
@@ -178,7 +217,10 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5", checkpoint_every: i
         cfg = attrs.evolve(cfg, seed=int(state["seed"]), phi_init=float(state["phi_target"]),
                            compression_rate=float(state["compression_rate"]),
                            max_speed_ratio=float(state["max_speed_ratio"]))
-    window = cfg.stress_window(dt, None if state is None else float(state["phi"]))
+    phi_s = None if state is None else float(state["phi"])
+    cfg.check(phi_s)  # refuses v_b >= c_s,eff before any step
+    window = cfg.stress_window(dt, phi_s)
+    v_b = cfg.resolved_boundary_speed(phi_s)
     vs = VirialStress(every=window)
     led = EnergyLedger(every=window)
     frame_every = max(window, 100_000)
@@ -192,11 +234,12 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5", checkpoint_every: i
     else:
         sim.restore(cfg.initial_state)
         sim.take_window()  # discard the compression's partial stress window
-    if cfg.relax_steps:
-        stages.append(Relax(steps=cfg.relax_steps))
-    stretch = Stretch(boundary_speed=cfg.boundary_speed, grid=window)
+    relax = cfg.relax_length(dt, window, phi_s)
+    if relax:
+        stages.append(Relax(steps=relax, grid=window))
+    stretch = Stretch(boundary_speed=v_b, grid=window, allow_dynamic=cfg.allow_dynamic)
     stages.append(stretch)
-    context = {"virial": vs, "stage_steps": {}}
+    context = {"virial": vs, "stage_steps": {}, "stretch": stretch}
     first, resumed = 0, False
     if resume and os.path.exists(ckpt):
         extra = sim.restore(ckpt)
@@ -210,9 +253,9 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5", checkpoint_every: i
 
     def on_stage_start(sim, idx):
         context["stage_steps"][idx] = sim.step
-        if idx > 0 or state is not None:
-            vs.observe(sim)  # close the partial window at the stage boundary
-            led.observe(sim)
+        # each stage's windows start with it: no partial window straddles two stages
+        vs.restart_windows(sim)
+        led.restart_windows(sim)
 
     context["on_stage_start"] = on_stage_start
 
@@ -234,7 +277,7 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5", checkpoint_every: i
         except _Interrupted:
             return {"interrupted_at_step": sim.step}
     wall = time.perf_counter() - wall0
-    results = _results(cfg, sim, vs, led, stretch, context, wall)
+    results = _results(cfg, sim, vs, led, stages, context, wall)
     writer.observe(sim)
     _write_observables(writer, vs, led)
     writer.parameters.update({"result." + k: v for k, v in results.items() if isinstance(v, (int, float, str))})
@@ -295,18 +338,33 @@ def coarsen_windows(px, phi, counts, phi_start, max_phi_change=0.1):
     return pm, phi[:m * k].reshape(m, k).mean(1), k
 
 
-def _results(cfg, sim, vs, led, stretch, context, wall):
+def _stretch_series(vs, context, stretch):
+    """The stretch's windows: (records, selection of its full windows past the start transient)."""
+    r, sel = _stretch_slice(vs, context, max(context["stage_steps"]))
+    full = sel & (r["window_steps"] == stretch.grid)
+    return r, full, full & (r["filling_factor"] <= stretch.transient_phi_ratio * stretch.phi_init)
+
+
+def _results(cfg, sim, vs, led, stages, context, wall):
+    stretch = stages[-1]
     idx = max(context["stage_steps"])
-    r, sel = _stretch_slice(vs, context, idx)
-    px = r["tensile_stress"][sel]
-    phi = r["filling_factor"][sel]
+    r, full, counting = _stretch_series(vs, context, stretch)
+    if not counting.any():
+        raise RuntimeError(f"the stretch ended ({stretch.stop_reason}) before any full stress window below "
+                           f"{stretch.transient_phi_ratio} phi_init: no tensile strength measured")
+    px = r["tensile_stress"][counting]
+    phi = r["filling_factor"][counting]
     k = int(np.argmax(px))
     pmax = float(px[k])
     mat = cfg.model().material
     pred = float(tensile_strength_eq33(mat, stretch.phi_init))
-    pc, phic, kc = coarsen_windows(px, phi, r["window_steps"][sel], stretch.phi_init)
-    kk = int(np.argmax(pc)) if len(pc) else 0
-    window = float(np.median(r["window_steps"][sel])) if sel.any() else 0.0
+    pc, phic, kc = coarsen_windows(r["tensile_stress"][full], r["filling_factor"][full], r["window_steps"][full],
+                                   stretch.phi_init)
+    okc = phic <= stretch.transient_phi_ratio * stretch.phi_init
+    kk = int(np.flatnonzero(okc)[np.argmax(pc[okc])]) if okc.any() else -1
+    window = int(stretch.grid)
+    comp = next((s for s in stages if isinstance(s, Compress)), None)
+    relax = next((s for s in stages if isinstance(s, Relax)), None)
     return {
         "phi_init": float(stretch.phi_init),
         "tensile_strength_Pa": pmax,
@@ -316,10 +374,20 @@ def _results(cfg, sim, vs, led, stretch, context, wall):
         "ratio_to_eq33": pmax / pred,
         "compressive_strength_eq9_Pa": float(compressive_strength_eq9(mat, stretch.phi_init)),
         # the same with windows merged up to a 10 % change of phi (T19 Fig. 3 right)
-        "tensile_strength_coarse_Pa": float(pc[kk]) if len(pc) else math.nan,
-        "phi_at_peak_coarse_over_phi_init": float(phic[kk] / stretch.phi_init) if len(pc) else math.nan,
+        "tensile_strength_coarse_Pa": float(pc[kk]) if kk >= 0 else math.nan,
+        "phi_at_peak_coarse_over_phi_init": float(phic[kk] / stretch.phi_init) if kk >= 0 else math.nan,
         "coarse_window_steps": int(kc * window),
-        "window_steps": int(window),
+        "window_steps": window,
+        # what was run: the stretch speed against c_s,eff (T19 Eq. 10), the compression against its cap
+        "boundary_speed_m_s": float(stretch.boundary_speed),
+        "sound_speed_m_s": float(stretch.boundary_speed / stretch.speed_ratio),
+        "boundary_speed_over_sound_speed": float(stretch.speed_ratio),
+        "quasi_static": bool(stretch.quasi_static),
+        "stop_reason": stretch.stop_reason,
+        "compression_rate_Cv": float(cfg.compression_rate),
+        "compression_speed_cap": float(cfg.max_speed_ratio),
+        "compression_max_face_over_sound_speed": float(comp.max_face_ratio) if comp is not None else math.nan,
+        "relax_steps": int(relax.steps) if relax is not None else 0,
         "steps": int(sim.step),
         "stretch_steps": int(sim.step - context["stage_steps"][idx]),
         "particle_steps": int(sim.step) * sim.n,
@@ -336,11 +404,11 @@ def plot_results(cfg, vs, led, context, results, base):
 
     mat = cfg.model().material
     idx = max(context["stage_steps"])
-    r, sel = _stretch_slice(vs, context, idx)
+    r, sel, _ = _stretch_series(vs, context, context["stretch"])
     phi, px = r["filling_factor"][sel], r["tensile_stress"][sel]
     files = []
     fig, ax = plt.subplots(figsize=(5.5, 4))
-    ax.plot(phi, px, "o-", ms=3, label=f"simulation (N={cfg.n}, seed {cfg.seed}), {int(np.median(r['window_steps'][sel]))}-step windows")
+    ax.plot(phi, px, "o-", ms=3, label=f"simulation (N={cfg.n}, seed {cfg.seed}), {results['window_steps']}-step windows")
     pc, phic, kc = coarsen_windows(px, phi, r["window_steps"][sel], results["phi_init"])
     if kc > 1 and len(pc):
         ax.plot(phic, pc, "s-", ms=4, lw=1.5, label=f"windows merged to <= 10 % change of phi (x{kc})")
@@ -349,6 +417,10 @@ def plot_results(cfg, vs, led, context, results, base):
     ax.axhline(results["eq33_prediction_Pa"], color="k", ls="--", lw=0.8, label=r"Eq. 33 at $\phi_{init}$")
     ax.set_xlabel(r"filling factor $\phi$")
     ax.set_ylabel(r"tensile stress $P_x$ [Pa]")
+    ax.set_title(f"$v_b$ = {results['boundary_speed_m_s']:.3g} m/s = {results['boundary_speed_over_sound_speed']:.2f} "
+                 f"$c_{{s,eff}}${'' if results['quasi_static'] else ' (NOT quasi-static)'}; compression face "
+                 f"<= {results['compression_max_face_over_sound_speed']:.2f} $c_{{s,eff}}$ (cap {results['compression_speed_cap']:g})",
+                 fontsize=7)
     ax.invert_xaxis()
     ax.legend(fontsize=7)
     fig.tight_layout()

@@ -1,0 +1,113 @@
+"""The main job with default flags, changing one physical parameter per row (issue 8's table).
+
+    python benchmarks/main_job_rows.py run [--workers 2] [--rows NAME ...]
+    python benchmarks/main_job_rows.py table
+
+Each row is ``granular-fw tensile`` with its defaults except the named setting (N = 1024, seed 1). Results
+go to benchmarks/results/main_job_rows/<row>.json (small, committed); the H5MD files and checkpoints
+stay in benchmarks/results/main_job_rows/runs/ (ignored), so a killed run resumes where it stopped.
+A row passes when P_max (<= 10 % phi windows) is within 1.5x of Eq. 33 and the peak lies in
+[0.35, 0.75] phi_init.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+OUT = os.path.join(HERE, "results", "main_job_rows")
+
+# row name -> the one setting that differs from the defaults (TensileConfig keys, SI)
+ROWS = {
+    "default": {},
+    "gamma_50mJ": {"surface_energy": 0.05},
+    "gamma_25mJ": {"surface_energy": 0.025},
+    "xi_2A": {"critical_rolling_displacement": 2e-10},
+    "xi_32A": {"critical_rolling_displacement": 32e-10},
+    "r0_0.3um": {"radius": 0.3e-6},
+    "r0_0.9um": {"radius": 0.9e-6},
+    "silicate_0.6um": {"material": "silicate", "radius": 0.6e-6},
+    # the measured check behind the default v_b = 0.2 c_s,eff: half of it gives the same P_max
+    "vb_ratio_0.1": {"boundary_speed_ratio": 0.1},
+}
+
+PASS_RATIO = 1.5
+PEAK_RANGE = (0.35, 0.75)
+
+
+def passes(res) -> bool:
+    r = res["tensile_strength_coarse_Pa"] / res["eq33_prediction_Pa"]
+    return (1 / PASS_RATIO <= r <= PASS_RATIO
+            and PEAK_RANGE[0] <= res["phi_at_peak_coarse_over_phi_init"] <= PEAK_RANGE[1])
+
+
+def run_row(name: str) -> dict:
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+    import warnings
+
+    from granular_fw.protocol.tensile import TensileConfig, run_tensile
+
+    os.makedirs(os.path.join(OUT, "runs"), exist_ok=True)
+    cfg = TensileConfig(**ROWS[name])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = run_tensile(cfg, out=os.path.join(OUT, "runs", name + ".h5"), checkpoint_every=100_000,
+                          plots=False, log_stream=open(os.path.join(OUT, "runs", name + ".log"), "a"))
+    res["row"] = name
+    res["setting"] = ROWS[name]
+    res["warnings"] = sorted({str(w.message) for w in caught})
+    res["passes"] = passes(res)
+    tmp = os.path.join(OUT, name + ".json.tmp")
+    with open(tmp, "w") as fh:
+        json.dump(res, fh, indent=1)
+    os.replace(tmp, os.path.join(OUT, name + ".json"))
+    return res
+
+
+def table() -> str:
+    lines = ["| row | P_max [Pa] | Eq. 33 [Pa] | ratio | peak φ/φ_init | v_b [m/s] | v_b/c_s,eff | quasi-static | "
+             "window | steps | wall [s] | passes |", "|" + "---|" * 12]
+    for name in ROWS:
+        p = os.path.join(OUT, name + ".json")
+        if not os.path.exists(p):
+            lines.append(f"| {name} | (not run) |" + " |" * 10)
+            continue
+        r = json.load(open(p))
+        lines.append(
+            f"| {name} | {r['tensile_strength_coarse_Pa']:.4g} | {r['eq33_prediction_Pa']:.4g} | "
+            f"{r['tensile_strength_coarse_Pa'] / r['eq33_prediction_Pa']:.2f} | {r['phi_at_peak_coarse_over_phi_init']:.2f} | "
+            f"{r['boundary_speed_m_s']:.3g} | {r['boundary_speed_over_sound_speed']:.2f} | {r['quasi_static']} | "
+            f"{r['window_steps']} | {r['steps']:,} | {r['wall_time_s']:.0f} | {'yes' if r['passes'] else 'NO'} |")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run")
+    r.add_argument("--workers", type=int, default=2)
+    r.add_argument("--rows", nargs="*", default=list(ROWS))
+    sub.add_parser("table")
+    args = ap.parse_args(argv)
+    if args.cmd == "table":
+        print(table())
+        return 0
+    todo = [n for n in args.rows if not os.path.exists(os.path.join(OUT, n + ".json"))]
+    with ProcessPoolExecutor(args.workers) as ex:
+        for name, fut in [(n, ex.submit(run_row, n)) for n in todo]:
+            try:
+                res = fut.result()
+                print(f"{name}: {res['tensile_strength_coarse_Pa'] / res['eq33_prediction_Pa']:.3f} x Eq. 33, peak "
+                      f"{res['phi_at_peak_coarse_over_phi_init']:.2f}, {res['wall_time_s']:.0f} s", flush=True)
+            except Exception as exc:  # a failed row is reported, the others go on
+                print(f"{name}: FAILED {type(exc).__name__}: {exc}", flush=True)
+    print(table())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
