@@ -1,0 +1,142 @@
+"""Issue 8: stress windows that start with the stage, a stop rule no start transient can trigger, and
+default stretch speeds that follow c_s,eff (T19 Eq. 10) for every material, radius and surface energy."""
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from granular_fw.physics import sound_speed_eq10
+from granular_fw.protocol.stages import DynamicStretchError, stretch_stop
+from granular_fw.protocol.tensile import TensileConfig, run_tensile
+
+GRID = 1000
+
+
+def _series(px, phi_init=0.1, dphi=0.02):
+    """Full windows with phi falling by ``dphi`` phi_init per window (L grows linearly)."""
+    px = np.asarray(px, float)
+    phi = phi_init / (1 + dphi * np.arange(1, len(px) + 1))
+    return px, phi, np.full(len(px), GRID)
+
+
+def _first_stop(px, phi_init=0.1, **kw):
+    px, phi, cnt = _series(px, phi_init)
+    for k in range(1, len(px) + 1):
+        if stretch_stop(px[:k], phi[:k], cnt[:k], GRID, phi_init, **kw)[0]:
+            return k - 1
+    return None
+
+
+def test_high_first_window_does_not_stop_before_the_true_peak():
+    """A spike in the first window (the switch from compression to stretch) and a later true peak:
+    the run stops only after the true peak has been passed."""
+    rise = np.linspace(10, 100, 40)
+    fall = np.linspace(100, 1, 20)
+    px = np.concatenate([[5000.0], rise, fall])
+    k = _first_stop(px)
+    assert k is not None and k > 1 + len(rise)
+    assert px[k] < 0.2 * 100
+
+
+def test_one_noisy_window_does_not_set_the_peak():
+    px = np.linspace(10, 100, 60)
+    px[30] = 1e5  # one outlier among counting windows
+    assert _first_stop(px) is None
+
+
+def test_monotonic_series_never_stops_early():
+    assert _first_stop(np.linspace(1, 100, 200)) is None
+    assert _first_stop(np.geomspace(1e-3, 1e4, 200)) is None
+
+
+def test_stub_window_never_counts():
+    px, phi, cnt = _series(np.concatenate([np.linspace(1, 100, 30), np.full(5, 1.0)]))
+    cnt[5] = 300  # a partial window: excluded from the reference peak
+    px[5] = 1e6
+    stop, peak = stretch_stop(px, phi, cnt, GRID, 0.1)
+    assert stop and peak == pytest.approx(np.median(px[[27, 28, 29]]))
+
+
+def test_no_decision_before_the_strain_gate():
+    """Even a collapse of the stress gives no stop before phi <= 0.8 phi_init."""
+    px, phi, cnt = _series(np.concatenate([np.full(5, 100.0), np.full(5, 1.0)]), dphi=0.01)
+    assert phi[-1] > 0.8 * 0.1
+    assert not stretch_stop(px, phi, cnt, GRID, 0.1)[0]
+
+
+SMALL = dict(n=32, phi_init=0.25, compression_rate=3e-4, seed=4, window=GRID, boundary_speed=1.5)
+
+
+def test_compression_off_the_window_grid_gives_no_stub(tmp_path):
+    import h5py
+
+    res = run_tensile(TensileConfig(**SMALL, relax_steps=0), out=str(tmp_path / "a.h5"), plots=False)
+    start = res["steps"] - res["stretch_steps"]
+    assert start % GRID != 0  # the case of issue 8: the compression ends off the window grid
+    with h5py.File(tmp_path / "a.h5") as h:
+        steps = h["observables/window_steps/step"][()]
+        counts = h["observables/window_steps/value"][()]
+    after = steps > start
+    assert after.sum() >= 3
+    assert np.all(counts[after] == GRID)
+    assert np.all((steps[after] - start) % GRID == 0)
+    # the partial window at the end of the compression closes at the stage boundary
+    assert start in steps
+    assert res["stop_reason"]
+
+
+def test_default_relax_stage_is_whole_windows(tmp_path):
+    cfg = TensileConfig(**SMALL)
+    dt = cfg.model().default_dt()
+    n = cfg.relax_length(dt, GRID)
+    assert n > 0 and n % GRID == 0
+    assert n >= cfg.box_edge() / (2 * cfg.sound_speed() * dt)
+
+
+# issue 8's rows: each changes one physical parameter of the defaults
+ROWS = {
+    "default": {},
+    "r0 0.3 um": {"radius": 0.3e-6},
+    "r0 0.9 um": {"radius": 0.9e-6},
+    "gamma 50 mJ": {"surface_energy": 0.05},
+    "gamma 25 mJ": {"surface_energy": 0.025},
+    "xi 2 A": {"critical_rolling_displacement": 2e-10},
+    "xi 32 A": {"critical_rolling_displacement": 32e-10},
+    "silicate 0.6 um": {"material": "silicate", "radius": 0.6e-6},
+}
+
+
+@pytest.mark.parametrize("row", ROWS)
+def test_default_stretch_speed_follows_the_sound_speed(row):
+    cfg = TensileConfig(**ROWS[row])
+    cs = float(sound_speed_eq10(cfg.model().material, cfg.phi_init))
+    # c_s,eff = sqrt(E_roll / (rho r0^3)) phi with E_roll = 6 pi^2 gamma r0 xi_crit (T19 Eqs. 1, 10)
+    m = cfg.model().material
+    e_roll = 6 * math.pi**2 * m.surface_energy * m.radius * m.critical_rolling_displacement
+    assert cs == pytest.approx(math.sqrt(e_roll / (m.density * m.radius**3)) * cfg.phi_init, rel=1e-12)
+    assert cfg.resolved_boundary_speed() == pytest.approx(0.2 * cs, rel=1e-12)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the default is quasi-static: no warning
+        assert cfg.check() == pytest.approx(0.2)
+    # a given v_b overrides; at or above c_s,eff it is refused naming both speeds
+    with pytest.raises(DynamicStretchError, match=r"v_b = .* at or above .* c_s,eff = "):
+        TensileConfig(**ROWS[row], boundary_speed=1.01 * cs).check()
+    with pytest.warns(UserWarning, match="not quasi-static"):
+        TensileConfig(**ROWS[row], boundary_speed=1.01 * cs, allow_dynamic=True).check()
+    with pytest.warns(UserWarning, match="not quasi-static"):
+        TensileConfig(**ROWS[row], boundary_speed=0.5 * cs).check()
+
+
+def test_cli_refuses_a_dynamic_stretch_within_seconds(tmp_path, capsys):
+    import time
+
+    from granular_fw.cli import main
+
+    t0 = time.time()
+    rc = main(["tensile", "--material", "silicate", "--radius", "0.6um", "--v-b", "0.5", "--out", str(tmp_path / "x.h5")])
+    err = capsys.readouterr().err
+    assert rc == 2 and time.time() - t0 < 20
+    assert "c_s,eff" in err and "--allow-dynamic" in err and "Traceback" not in err
+    assert not (tmp_path / "x.h5").exists()
