@@ -33,6 +33,8 @@ ROWS = {
     "silicate_0.6um": {"material": "silicate", "radius": 0.6e-6},
     # the measured check behind the default v_b = 0.2 c_s,eff: half of it gives the same P_max
     "vb_ratio_0.1": {"boundary_speed_ratio": 0.1},
+    # the fast-forwarded compression start against the loose isolated cube: the same P_max
+    "isolated_start": {"compression_start": "isolated"},
 }
 
 PASS_RATIO = 1.5

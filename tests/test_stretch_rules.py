@@ -140,3 +140,39 @@ def test_cli_refuses_a_dynamic_stretch_within_seconds(tmp_path, capsys):
     assert rc == 2 and time.time() - t0 < 20
     assert "c_s,eff" in err and "--allow-dynamic" in err and "Traceback" not in err
     assert not (tmp_path / "x.h5").exists()
+
+
+def test_first_contact_edge_is_the_touching_edge():
+    """The fast-forwarded compression start: at the returned edge no image is within reach, 0.1 % below it
+    one is; the loose isolated cube is larger."""
+    from scipy.spatial import cKDTree
+
+    from granular_fw.aggregates import generate_bcca
+    from granular_fw.protocol.scene import first_contact_edge
+
+    r0 = 1e-7
+    agg = generate_bcca(256, r0, seed=3)
+    x = np.asarray(agg.positions)
+    reach = 2.1 * r0
+    loose = float(np.ptp(x, axis=0).max()) + 2 * r0 + 2 * reach
+    edge = first_contact_edge(x, reach, loose, rel_tol=1e-5)
+    assert edge < 0.95 * loose
+    direct = cKDTree(x).query_pairs(reach)
+
+    def image_pairs(L):
+        return cKDTree(np.mod(x, L), boxsize=L).query_pairs(reach) - direct
+
+    assert not image_pairs(edge)
+    assert image_pairs(edge * (1 - 1e-3))
+    with pytest.raises(ValueError, match="already brings periodic images"):
+        first_contact_edge(x, reach, edge * 0.9)
+
+
+def test_compression_start_choice(tmp_path):
+    with pytest.raises(ValueError, match="compression_start"):
+        TensileConfig(compression_start="tight")
+    from granular_fw.protocol.scene import build_simulation
+
+    a = build_simulation(TensileConfig(**SMALL), [])
+    b = build_simulation(TensileConfig(**SMALL, compression_start="isolated"), [])
+    assert a.filling_factor() > b.filling_factor()

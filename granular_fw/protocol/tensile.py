@@ -17,14 +17,14 @@ import warnings
 import attrs
 import numpy as np
 
-from .. import JKRDominikTielens, Simulation
-from ..boundary.periodic import CompressingPeriodic
+from .. import JKRDominikTielens
 from ..materials import material as _material
 from ..observe.h5md import H5MDWriter
 from ..observe.ledger import EnergyLedger
 from ..observe.log import ThermoLog
 from ..observe.virial import VirialStress
 from ..physics import compressive_strength_eq9, tensile_strength_eq33
+from .scene import COMPRESSION_STARTS, build_simulation
 from .stages import Compress, Relax, Stretch, run_stages
 
 
@@ -62,6 +62,8 @@ class TensileConfig:
     compression_rate: float = attrs.field(default=1e-4, converter=float, validator=_in(0, 1e-2, "C_v"))
     # the compression face speed stays below max_speed_ratio x c_s,eff(phi) at the current phi
     max_speed_ratio: float = attrs.field(default=1.0, converter=float, validator=_in(0, 10, "beta"))
+    # "first_contact": start at the smallest cube where no periodic image interacts yet (scene.py)
+    compression_start: str = attrs.field(default="first_contact")
     # steps at fixed box between compression and stretch; None: half a sound crossing L0 / (2 c_s,eff),
     # rounded up to whole stress windows, so the stretch starts from a settled state
     relax_steps: int | None = None
@@ -74,6 +76,11 @@ class TensileConfig:
     @material.validator
     def _m(self, attribute, value):
         _material(value)
+
+    @compression_start.validator
+    def _cs(self, attribute, value):
+        if value not in COMPRESSION_STARTS:
+            raise ValueError(f"compression_start must be one of {COMPRESSION_STARTS}, got {value!r}")
 
     def model(self) -> JKRDominikTielens:
         over = {"radius": self.radius}
@@ -146,19 +153,6 @@ class TensileConfig:
         return cls(**data)
 
 
-def build_simulation(cfg: TensileConfig, observers):
-    from ..aggregates import generate_bcca
-
-    model = cfg.model()
-    agg = generate_bcca(cfg.n, cfg.radius, seed=cfg.seed, material=cfg.material)
-    x = np.array(agg.positions)
-    # the isolated aggregate, centred, in a cube that no monomer's image overlaps (model_spec F.3)
-    edge = float(np.ptp(x, axis=0).max()) + 2.0 * cfg.radius + 2.0 * model.interaction_range()
-    boundary = CompressingPeriodic((edge, edge, edge))
-    return Simulation(x, model=model, boundary=boundary, contacts=agg.contacts, observers=observers,
-                      threads=cfg.threads)
-
-
 # the settings a compressed state must share with the run that stretches it
 _STATE_KEYS = ("material", "radius", "surface_energy", "critical_rolling_displacement", "damping_coefficient", "n")
 
@@ -179,7 +173,7 @@ def write_state(sim, cfg: TensileConfig, path: str, phi_target: float) -> None:
             "kind": "compressed_state", "phi_target": float(phi_target), "phi": float(sim.filling_factor()),
             "config": json.dumps(_state_config(cfg)), "seed": int(cfg.seed),
             "compression_rate": float(cfg.compression_rate), "max_speed_ratio": float(cfg.max_speed_ratio),
-            "step": int(sim.step)})
+            "compression_start": cfg.compression_start, "step": int(sim.step)})
     finally:
         sim.box[6:15] = rates
 
@@ -216,7 +210,8 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5", checkpoint_every: i
     if state is not None:  # the run is that of the state: its seed, target and compression settings
         cfg = attrs.evolve(cfg, seed=int(state["seed"]), phi_init=float(state["phi_target"]),
                            compression_rate=float(state["compression_rate"]),
-                           max_speed_ratio=float(state["max_speed_ratio"]))
+                           max_speed_ratio=float(state["max_speed_ratio"]),
+                           compression_start=str(state.get("compression_start", "isolated")))
     phi_s = None if state is None else float(state["phi"])
     cfg.check(phi_s)  # refuses v_b >= c_s,eff before any step
     window = cfg.stress_window(dt, phi_s)
