@@ -35,6 +35,10 @@ ROWS = {
     "vb_ratio_0.1": {"boundary_speed_ratio": 0.1},
     # the fast-forwarded compression start against the loose isolated cube: the same P_max
     "isolated_start": {"compression_start": "isolated"},
+    "seed_2": {"seed": 2},
+    "seed_3": {"seed": 3},
+    "isolated_start_seed_2": {"compression_start": "isolated", "seed": 2},
+    "isolated_start_seed_3": {"compression_start": "isolated", "seed": 3},
 }
 
 PASS_RATIO = 1.5
@@ -57,8 +61,9 @@ def run_row(name: str) -> dict:
     cfg = TensileConfig(**ROWS[name])
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        res = run_tensile(cfg, out=os.path.join(OUT, "runs", name + ".h5"), checkpoint_every=100_000,
-                          plots=False, log_stream=open(os.path.join(OUT, "runs", name + ".log"), "a"))
+        with open(os.path.join(OUT, "runs", name + ".log"), "a") as log:
+            res = run_tensile(cfg, out=os.path.join(OUT, "runs", name + ".h5"), checkpoint_every=100_000,
+                              plots=False, log_stream=log)
     res["row"] = name
     res["setting"] = ROWS[name]
     res["warnings"] = sorted({str(w.message) for w in caught})

@@ -53,7 +53,8 @@ class Simulation:
     integrator : Integrator, class or name (default ``velocity_verlet``)
     observers : iterable of Observer instances
     dt : time step [s] (default ``model.default_dt()``, 0.1 t_c for JKR-DT); refused above the bound
-    effects : subset of ``model.effects`` to compile in (default all)
+    effects : subset of ``model.effects`` to compile in (default: every effect the model says contributes
+        in this scene, ``model.null_effects()`` left out, e.g. damping when k_n = 0)
     contacts : (M, 2) index pairs that start in contact (e.g. hit-and-stick contacts at d = 2 r0)
     skin : neighbour-list skin [m] (default 0.3 r0: fewer rebuilds for a few more listed pairs)
     threads : numba threads (default: numba's default)
@@ -80,7 +81,7 @@ class Simulation:
         self.tau = np.zeros((n, 3))
         self.rot = np.zeros((n, 3))
         self.disp = np.zeros((n, 3))
-        self.effects = self.model.check_effects(effects)
+        self.effects = self._choose_effects(effects)
         self.dt = self.integrator.check_dt(self.model.default_dt() if dt is None else float(dt), self.model)
         r0 = self.model.radius
         self.skin = 0.3 * r0 if skin is None else float(skin)
@@ -120,6 +121,32 @@ class Simulation:
         self._t0, self._s0 = 0.0, 0
 
     # ------------------------------------------------------------------ construction
+    def _choose_effects(self, effects) -> frozenset:
+        """The given effects, or the model's minus those that contribute nothing in this scene (only
+        what a scene needs is compiled and run; a null effect left out changes nothing, bitwise)."""
+        if effects is not None:
+            return self.model.check_effects(effects)
+        null = getattr(self.model, "null_effects", None)
+        drop = frozenset(null()) if null is not None else frozenset()
+        return self.model.check_effects(frozenset(self.model.effects) - (drop - {"normal"}))
+
+    def describe(self) -> dict:
+        """What this scene compiled and runs: model, effects, engine channels, boundary, integrator,
+        threading, dt and skin (also written to the run log and the H5MD parameters)."""
+        return {
+            "model": self.model.describe(),
+            "effects": sorted(self.effects),
+            "effects_left_out": sorted(set(self.model.effects) - set(self.effects)),
+            "channels": sorted(self.channels),
+            "boundary": type(self.boundary).__name__,
+            "integrator": type(self.integrator).__name__,
+            "parallel": bool(self.parallel),
+            "threads": self.threads,
+            "dt_s": float(self.dt),
+            "skin_m": float(self.skin),
+            "n": int(self.n),
+        }
+
     @property
     def n(self) -> int:
         return self.x.shape[0]

@@ -10,6 +10,7 @@ import hashlib
 import json
 import math
 import os
+import sys
 import time
 import tomllib
 import warnings
@@ -223,6 +224,13 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5", checkpoint_every: i
                         parameters={"config." + k: ("" if v is None else v) for k, v in attrs.asdict(cfg).items()})
     log = ThermoLog(every=window, stream=log_stream, label="tensile")
     sim = build_simulation(cfg, [vs, led, writer, log])
+    scene = sim.describe()
+    writer.parameters.update({"scene." + k: (", ".join(v) if isinstance(v, list) else "" if v is None else v)
+                              for k, v in scene.items()})
+    print(f"[tensile] compiled effects: {', '.join(scene['effects'])}"
+          + (f" (left out, contributing nothing: {', '.join(scene['effects_left_out'])})" if scene["effects_left_out"] else "")
+          + f"; channels: {', '.join(scene['channels'])}; dt = {scene['dt_s']:.4g} s; window {window} steps",
+          file=log_stream or sys.stderr, flush=True)
     stages = []
     if state is None:
         stages.append(Compress(targets=(cfg.phi_init,), rate=cfg.compression_rate, max_speed_ratio=cfg.max_speed_ratio))
@@ -388,6 +396,7 @@ def _results(cfg, sim, vs, led, stages, context, wall):
         "particle_steps": int(sim.step) * sim.n,
         "wall_time_s": wall,
         "contacts_end": int(len(sim.contacts())),
+        "effects": ", ".join(sorted(sim.effects)),
     }
 
 
