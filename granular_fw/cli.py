@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 
@@ -69,13 +70,62 @@ def build_parser():
     return p
 
 
+def _describe(exc: BaseException) -> str:
+    """One line for an exception: its message, with the file name and the OS reason where it has them."""
+    if isinstance(exc, OSError) and exc.filename is not None:
+        reason = exc.strerror or str(exc)
+        name = exc.filename if exc.filename2 is None else f"{exc.filename} -> {exc.filename2}"
+        return f"{name!s}: {reason}"
+    if isinstance(exc, KeyError) and len(exc.args) == 1:
+        return f"missing entry {exc.args[0]!s}"
+    msg = str(exc)
+    return msg if msg else type(exc).__name__
+
+
+def _from_h5py(exc: BaseException) -> bool:
+    tb = exc.__traceback__
+    last = None
+    while tb is not None:
+        last = tb.tb_frame.f_code.co_filename
+        tb = tb.tb_next
+    return last is not None and f"{os.sep}h5py{os.sep}" in last
+
+
 def main(argv=None):
+    """Entry point. No traceback reaches the user: bad input and file errors (ValueError, including
+    granular_fw.preflight.InputError and tomllib.TOMLDecodeError; KeyError, TypeError; OSError,
+    including FileNotFoundError, PermissionError and h5py's errors) print ``granular-fw <cmd>: error: ...``
+    and exit 2; Ctrl-C exits 130; anything else prints an internal-error line and exits 1 (set
+    ``GRANULAR_FW_DEBUG=1`` for the traceback)."""
     args = build_parser().parse_args(argv)
+    cmd = getattr(args, "command", None) or "?"
+    debug = os.environ.get("GRANULAR_FW_DEBUG", "") not in ("", "0")
     try:
         return int(args.func(args) or 0)
-    except (ValueError, KeyError, TypeError) as exc:
-        print(f"granular-fw {args.command}: error: {exc}", file=sys.stderr)
+    except KeyboardInterrupt:
+        print(f"granular-fw {cmd}: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # e.g. piped into `head`: nothing left to tell; keep the exit flush quiet
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return 1
+    except (ValueError, KeyError, TypeError, OSError, ArithmeticError, MemoryError) as exc:
+        if debug:
+            raise
+        print(f"granular-fw {cmd}: error: {_describe(exc)}", file=sys.stderr)
         return 2
+    except Exception as exc:  # a bug: still no traceback for the user, but say how to get one
+        if debug:
+            raise
+        if _from_h5py(exc):  # h5py's own RuntimeErrors are file problems, not bugs
+            print(f"granular-fw {cmd}: error: {_describe(exc)}", file=sys.stderr)
+            return 2
+        print(f"granular-fw {cmd}: internal error: {type(exc).__name__}: {_describe(exc)} "
+              "(set GRANULAR_FW_DEBUG=1 to see the traceback)", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

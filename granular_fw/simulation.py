@@ -26,6 +26,7 @@ from .contact.base import ContactModel
 from .engine import builder
 from .integrate.base import Integrator
 from .observe.base import Observer
+from .preflight import verify_checksum, write_checksum
 
 CHECKPOINT_VERSION = 1
 
@@ -387,6 +388,7 @@ class Simulation:
                     g = h.create_group("extra")
                     for k, v in extra.items():
                         g.attrs[k] = v
+                write_checksum(h)  # restore() refuses a file whose data no longer match
                 h.flush()
             with open(tmp, "rb") as fh:
                 os.fsync(fh.fileno())
@@ -400,6 +402,7 @@ class Simulation:
         import h5py
 
         with h5py.File(path, "r") as h:
+            verify_checksum(h, what=f"checkpoint {os.fspath(path)!r}")
             if h.attrs["version"] != CHECKPOINT_VERSION:
                 raise ValueError(f"checkpoint version {h.attrs['version']} is not supported")
             if h["x"].shape != self.x.shape:

@@ -195,7 +195,7 @@ def test_vtp_parsed_by_xml(agg, tmp_path):
 
 
 def test_export_dispatch_by_suffix(agg, tmp_path):
-    for name in ("a.xyz", "a.extxyz", "a.dump", "a.lammpstrj", "a.vtp"):
+    for name in ("a.xyz", "a.extxyz", "a.dump", "a.lammpstrj", "a.vtp", "a.vtkhdf"):
         assert export(agg, tmp_path / name).exists()
     with pytest.raises(ValueError, match="format"):
         export(agg, tmp_path / "a.csv")
@@ -280,3 +280,60 @@ def test_cli_bpca_and_errors(tmp_path, capsys):
 def test_bpca_h5md_not_hierarchical(tmp_path):
     a = generate_bpca(64, R0, seed=2)
     assert not read_h5md(write_h5md(a, tmp_path / "b.h5")).hierarchical
+
+
+# ------------------------------------------------------------------------------------------------------------
+# VTKHDF, partially periodic boxes, frames (issue 13)
+# ------------------------------------------------------------------------------------------------------------
+
+
+def test_vtkhdf_layout(agg, tmp_path):
+    from granular_fw.aggregates.export import write_vtkhdf
+
+    path = export(agg, tmp_path / "agg.vtkhdf")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["agg.vtkhdf"]
+    with h5py.File(path) as f:
+        root = f["VTKHDF"]
+        assert root.attrs["Type"] == b"PolyData" and root["NumberOfPoints"][()].tolist() == [agg.n]
+        np.testing.assert_allclose(root["Points"][()] * 1e-9, agg.positions, rtol=1e-14, atol=1e-22)
+        conn = root["Lines/Connectivity"][()].reshape(-1, 2)
+        assert np.array_equal(conn, agg.contacts) and root["Lines/Offsets"][()].tolist() == list(range(0, 2 * agg.n - 1, 2))
+        np.testing.assert_allclose(root["PointData/radius"][()], 100.0)
+        assert root["FieldData/box_lengths"][()].tolist() == [0.0, 0.0, 0.0]
+    with pytest.raises(ValueError, match="unknown length unit"):
+        write_vtkhdf(agg, tmp_path / "b.vtkhdf", unit="parsec")
+    assert not (tmp_path / "b.vtkhdf").exists()
+
+
+def test_export_partially_periodic_box_and_crossing_contacts(tmp_path):
+    from granular_fw.aggregates import Aggregate
+
+    box = np.array([1e-6, np.inf, 1e-6])
+    # a contact pair straddling the x face: its segment is not the minimum image
+    x = np.array([[0.49e-6, 0.0, 0.0], [-0.49e-6, 0.0, 0.0], [0.0, 2e-7, 0.0]])
+    a = Aggregate(positions=x, radius=1e-8, contacts=[[0, 1], [0, 2]], method="test")
+    d = _parse_lammps_dump(export(a, tmp_path / "a.dump", box_lengths=box, timestep=7).read_text())
+    assert d["flags"] == ["pp", "ff", "pp"] and d["timestep"] == 7
+    np.testing.assert_allclose(d["bounds"][0], [-500.0, 500.0])
+    np.testing.assert_allclose(d["bounds"][1], [-10.0, 210.0])
+    head = (tmp_path / "a.xyz")
+    export(a, head, box_lengths=box)
+    assert 'pbc="T F T"' in head.read_text().splitlines()[1]
+    with h5py.File(export(a, tmp_path / "a.vtkhdf", box_lengths=box)) as f:
+        assert f["VTKHDF/Lines/Connectivity"][()].tolist() == [0, 2]  # the straddling contact left out
+        np.testing.assert_allclose(f["VTKHDF/FieldData/box_lengths"][()], [1000.0, 0.0, 1000.0])
+    with pytest.raises(ValueError, match="box_lengths"):
+        export(a, tmp_path / "b.xyz", box_lengths=[1e-6, -1.0, 1e-6])
+
+
+def test_frame_selection_single_frame_file(agg, tmp_path):
+    from granular_fw.aggregates.io import read_h5md_frame
+
+    path = write_h5md(agg, tmp_path / "agg.h5")
+    a0, info = read_h5md_frame(path, 0)
+    assert info["n_frames"] == 1 and info["contacts"] == "stored" and not info["simulation"]
+    assert np.array_equal(a0.positions, read_h5md(path, -1).positions)
+    with pytest.raises(ValueError, match=r"--frame 1 is out of range: .* has 1 frame; allowed -1 \.\.\. 0"):
+        read_h5md(path, 1)
+    assert _run(["export", str(path), "-o", str(tmp_path / "a.vtkhdf")]) == 0
+    assert _run(["export", str(path), "-o", str(tmp_path / "b.xyz"), "--frame", "3"]) == 2

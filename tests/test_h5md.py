@@ -82,3 +82,77 @@ def test_atomic_rewrite_keeps_previous_file(tmp_path, monkeypatch):
     assert not list(tmp_path.glob(".*tmp"))  # no temp file left behind
     with h5py.File(path) as h:
         assert h["particles/all/position/value"].shape[0] == 4
+
+
+def test_radius_species_contacts_stages_results(tmp_path):
+    """Issue 13: per-particle radius and species, per-frame contacts, stage boundaries and results."""
+    import h5py
+
+    path = tmp_path / "run.h5md"
+    L = 60 * MODEL.radius
+    x, bonds = random_tree(20, 7, MODEL.radius, gap=MODEL.constants.delta0)
+    w = H5MDWriter(path, every=100, energies=False)
+    sim = gf.Simulation(x, model=MODEL, contacts=bonds, observers=[w], boundary=gf.Periodic((L, L, L)))
+    w.mark_stage("compress", 0, 0.0)
+    sim.run(200)
+    w.mark_stage("relax", sim.step, sim.time)
+    w.mark_stage("relax", sim.step, sim.time)  # a resumed run marks again: no duplicate
+    sim.run(100)
+    w.mark_stage("stretch", sim.step, sim.time)
+    w.set_results({"tensile_strength_Pa": 2.5e4, "steps": 300, "label": "x", "curve": [1.0, 2.0],
+                   "nested": {"wall_time_s": 1.5}}, units={"steps": ""})
+    sim.close()
+    with h5py.File(path) as h:
+        part = h["particles/all"]
+        assert part["radius"].shape == (20,) and part["radius"].attrs["unit"] == "nm"
+        np.testing.assert_allclose(part["radius"][()], MODEL.radius * 1e9)
+        assert part["species"].dtype.kind == "i" and set(part["species"][()]) == {0}
+        assert part["species"].attrs["names"].tolist() == [b"ice"]
+        con = h["connectivity/contacts"]
+        assert con["value"].shape[:2] == (4, con["value"].shape[1]) and con.attrs["fill_value"] == -1
+        last = con["value"][-1]
+        got = {tuple(sorted(p)) for p in last[(last >= 0).all(1)].tolist()}
+        assert got == {tuple(sorted(p)) for p in sim.contacts().tolist()}
+        assert h[con.attrs["particles_group"]].name == "/particles/all"
+        st = h["parameters/stages"]
+        assert st["name"][()].tolist() == [b"compress", b"relax", b"stretch"]
+        assert st["start_step"][()].tolist() == [0, 200, 300] and st.attrs["start_steps"].tolist() == [0, 200, 300]
+        np.testing.assert_allclose(st["start_time"][1], 200 * sim.dt * 1e12, rtol=1e-12)
+        assert h["observables/stage/value"][()].tolist() == [0, 0, 1, 2]  # stage of each particle frame
+        assert list(h["observables/stage/step"][()]) == list(h["particles/all/position/step"][()])
+        res = h["parameters/results"]
+        assert res["tensile_strength_Pa"][()] == 2.5e4 and res["tensile_strength_Pa"].attrs["unit"] == "Pa"
+        assert res["steps"][()] == 300 and res["label"][()] == b"x" and res["curve"][()].tolist() == [1.0, 2.0]
+        assert res["nested/wall_time_s"].attrs["unit"] == "s"
+        assert h["parameters"].attrs["granular_fw_version"]
+        assert not any(k.startswith("_") for k in h["parameters"].attrs)
+
+        def walk(name, obj):
+            if isinstance(obj, h5py.Dataset):
+                assert "unit" in obj.attrs, name
+
+        h.visititems(walk)
+
+
+def test_stages_results_contacts_survive_a_checkpoint(tmp_path):
+    import h5py
+
+    x, bonds = random_tree(10, 3, MODEL.radius, gap=MODEL.constants.delta0)
+    w = H5MDWriter(tmp_path / "a.h5md", every=50, energies=False)
+    sim = gf.Simulation(x, model=MODEL, contacts=bonds, observers=[w])
+    w.mark_stage("compress", 0, 0.0)
+    sim.run(100)
+    w.mark_stage("stretch", 100, sim.time)
+    w.set_results({"p_max_Pa": 3.0})
+    sim.checkpoint(tmp_path / "c.h5")
+    w2 = H5MDWriter(tmp_path / "b.h5md", every=50, energies=False)
+    sim2 = gf.Simulation(x, model=MODEL, contacts=bonds, observers=[w2])
+    sim2.restore(tmp_path / "c.h5")
+    assert w2.stages == w.stages and w2.results == w.results
+    assert [c.tolist() for c in w2.frames["contacts"]] == [c.tolist() for c in w.frames["contacts"]]
+    w.flush()
+    w2.flush()
+    with h5py.File(tmp_path / "a.h5md") as a, h5py.File(tmp_path / "b.h5md") as b:
+        for name in ("connectivity/contacts/value", "parameters/stages/start_step", "observables/stage/value",
+                     "parameters/results/p_max_Pa", "particles/all/position/value"):
+            assert np.array_equal(a[name][()], b[name][()]), name

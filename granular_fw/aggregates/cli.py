@@ -35,11 +35,14 @@ def _add_generator(sub, name: str, helptext: str) -> None:
 
 
 def _cmd_generate(args) -> int:
+    from ..preflight import check_output_path
     from .bcca import generate_bcca
     from .bpca import generate_bpca
     from .io import parse_length, write_h5md
 
     try:
+        # the output is checked before the (possibly long) generation, not after it
+        check_output_path(args.out if args.out else f"{args.method}_N{args.n}.h5", what="--out")
         radius = parse_length(args.radius)
         gen = generate_bcca if args.method == "bcca" else generate_bpca
         agg = gen(args.n, radius, seed=args.seed, material=args.material)
@@ -66,14 +69,17 @@ def _cmd_analyze(args) -> int:
         radius_of_gyration,
         spanning_axes,
     )
-    from .io import read_h5md, read_h5md_box
     from .render import plot_neighbour_counts
 
     try:
-        agg = read_h5md(args.path)
-        box = read_h5md_box(args.path)
+        agg, info = _read_input(args)
+        plot = Path(args.plot) if args.plot else Path(args.path).with_name(Path(args.path).stem + "_neighbours.png")
+        from ..preflight import check_output_path
+
+        check_output_path(plot, what="--plot")
     except (OSError, KeyError, ValueError) as exc:
         return _fail("analyze", exc)
+    box = info["box"]
     r0 = agg.radius
     rg = radius_of_gyration(agg.positions)
     print(
@@ -81,6 +87,11 @@ def _cmd_analyze(args) -> int:
         + (f", seed {agg.seed}" if agg.seed is not None else "")
         + (f", material {agg.material}" if agg.material else "")
     )
+    if info["n_frames"] > 1 or info["simulation"]:
+        print(_frame_line(info))
+    if box is not None and np.all(np.isfinite(box)):
+        phi = agg.n * 4.0 / 3.0 * math.pi * r0**3 / float(np.prod(box))
+        print(f"filling factor phi = N (4/3) pi r0^3 / V = {phi:.5g}")
     print(f"R_g = {rg:.5g} m = {rg / r0:.4g} r0   (R_c = sqrt(5/3) R_g = {math.sqrt(5 / 3) * rg / r0:.4g} r0)")
 
     if agg.hierarchical:
@@ -112,8 +123,10 @@ def _cmd_analyze(args) -> int:
     z, frac = coordination_distribution(agg.n, agg.contacts)
     mean_z = 2.0 * len(agg.contacts) / agg.n
     tree = f" (tree: 2(N-1)/N = {2 * (agg.n - 1) / agg.n:.6g})" if len(agg.contacts) == agg.n - 1 else ""
+    how = {"geometric": " (geometric: centre distance <= 2 r0 + delta_c; the file stores no contact list)",
+           "stored": "", "none": ""}[info["contacts"]]
     print(
-        f"coordination: mean {mean_z:.6g}{tree}, {len(agg.contacts)} contacts; "
+        f"coordination{how}: mean {mean_z:.6g}{tree}, {len(agg.contacts)} contacts; "
         + ", ".join(f"z={zi}: {100 * f:.2f}%" for zi, f in zip(z, frac))
     )
     if box is not None:
@@ -124,22 +137,38 @@ def _cmd_analyze(args) -> int:
     r_max = max(r_max, 2.0 * SLOPE_RANGE[1])
     r = np.geomspace(1.0, r_max, 40)
     counts = neighbour_counts(agg.positions / r0, r, None if box is None else box / r0)
-    plot = Path(args.plot) if args.plot else Path(args.path).with_name(Path(args.path).stem + "_neighbours.png")
     plot_neighbour_counts(r, counts, plot, label=f"{agg.method.upper()} N = {agg.n}", title=f"N(r < r_in), {Path(args.path).name}")
     slope = power_law_slope(r, counts, *SLOPE_RANGE)
     print(f"N(r < r_in): slope {slope:.3f} over r_in = {SLOPE_RANGE[0]:g} ... {SLOPE_RANGE[1]:g} r0; plot written to {plot}")
     return 0
 
 
+def _read_input(args):
+    """Check the input file (exists, HDF5, not truncated, has particle positions), then read --frame."""
+    from ..preflight import check_h5_file
+    from .io import read_h5md_frame
+
+    check_h5_file(args.path, what="input file", kind="trajectory", read_all=False)
+    return read_h5md_frame(args.path, frame=getattr(args, "frame", -1))
+
+
+def _frame_line(info) -> str:
+    t = info["time_s"]
+    return (f"frame {info['frame']} of {info['n_frames']} (step {info['step']}"
+            + (f", t = {t:.6g} s" if np.isfinite(t) else "")
+            + (f", stage {info['stage']}" if info["stage"] else "") + ")")
+
+
 def _cmd_render(args) -> int:
-    from .io import read_h5md
+    from ..preflight import check_output_path
     from .render import render_aggregate
 
     try:
-        agg = read_h5md(args.path)
+        agg, _ = _read_input(args)
+        out = Path(args.out) if args.out else Path(args.path).with_suffix(".png")
+        check_output_path(out, what="--out")
     except (OSError, KeyError, ValueError) as exc:
         return _fail("render", exc)
-    out = Path(args.out) if args.out else Path(args.path).with_suffix(".png")
     try:
         render_aggregate(agg, out, view=args.view, size_px=args.size, dpi=args.dpi)
     except ValueError as exc:
@@ -149,16 +178,25 @@ def _cmd_render(args) -> int:
 
 
 def _cmd_export(args) -> int:
-    from .export import export
-    from .io import read_h5md
+    from ..preflight import check_output_path
+    from .export import export, format_from_suffix
 
     try:
-        agg = read_h5md(args.path)
-        out = export(agg, args.out, fmt=args.format, unit=args.unit)
+        fmt = args.format or format_from_suffix(args.out)
+        check_output_path(args.out, what="-o/--out")
+        agg, info = _read_input(args)
+        out = export(agg, args.out, fmt=fmt, unit=args.unit, box_lengths=info["box"], timestep=info["step"],
+                     time=info["time_s"])
     except (OSError, KeyError, ValueError) as exc:
         return _fail("export", exc)
-    print(f"wrote {out}")
+    extra = f", {_frame_line(info)}" if info["n_frames"] > 1 or info["simulation"] else ""
+    print(f"wrote {out}: {fmt}, N = {agg.n}, {len(agg.contacts)} contacts{extra}")
     return 0
+
+
+def _add_frame(p) -> None:
+    p.add_argument("--frame", type=int, default=-1,
+                   help="frame of a trajectory (simulation output): 0 = first, -1 = last (default), negative from the end")
 
 
 def register(subparsers) -> None:
@@ -167,7 +205,8 @@ def register(subparsers) -> None:
     _add_generator(subparsers, "bpca", "generate a ballistic particle-cluster aggregate (H5MD)")
 
     p = subparsers.add_parser("analyze", help="R_g, D, k0, coordination and the N(r<r_in) plot of an aggregate file")
-    p.add_argument("path", help="H5MD file written by 'granular-fw bcca'")
+    p.add_argument("path", help="H5MD file written by 'granular-fw bcca', or simulation output (tensile.h5)")
+    _add_frame(p)
     p.add_argument("--plot", default=None, help="N(r<r_in) plot path (default <file stem>_neighbours.png next to the file)")
     p.add_argument("--n-min", type=int, default=None, help="smallest sub-cluster size in the D fit (default min(256, N/8))")
     p.add_argument("--n-max", type=int, default=None, help="largest sub-cluster size in the D fit (default N)")
@@ -176,16 +215,20 @@ def register(subparsers) -> None:
 
     p = subparsers.add_parser("render", help="draw an aggregate file as shaded spheres (PNG, matplotlib)")
     p.add_argument("path", help="H5MD file")
+    _add_frame(p)
     p.add_argument("-o", "--out", default=None, help="image path (default: the file with suffix .png)")
     p.add_argument("--view", default="principal", choices=["principal", "x", "y", "z"], help="viewing direction")
     p.add_argument("--size", type=int, default=1600, help="rendered long side in pixels (default 1600)")
     p.add_argument("--dpi", type=int, default=200, help="figure dpi (default 200)")
     p.set_defaults(func=_cmd_render)
 
-    p = subparsers.add_parser("export", help="convert an aggregate file to extended XYZ, LAMMPS dump or VTK .vtp")
-    p.add_argument("path", help="H5MD file")
-    p.add_argument("-o", "--out", required=True, help="output file; the suffix (.xyz, .dump/.lammpstrj, .vtp) picks the format")
-    p.add_argument("--format", choices=["extxyz", "dump", "vtp"], default=None, help="override the format")
+    p = subparsers.add_parser("export", help="convert an aggregate file or a frame of simulation output to extended XYZ, "
+                              "LAMMPS dump, VTK .vtp or VTKHDF")
+    p.add_argument("path", help="H5MD file (aggregate, or simulation output such as tensile.h5)")
+    p.add_argument("-o", "--out", required=True,
+                   help="output file; the suffix (.xyz, .dump/.lammpstrj, .vtp, .vtkhdf) picks the format")
+    p.add_argument("--format", choices=["extxyz", "dump", "vtp", "vtkhdf"], default=None, help="override the format")
+    _add_frame(p)
     p.add_argument("--unit", default=None, help="length unit (default: Angstrom for extxyz, nm otherwise)")
     p.set_defaults(func=_cmd_export)
 
@@ -195,7 +238,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(prog="granular-fw", description="granular_fw aggregate tools")
     register(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(argv)
-    return int(args.func(args))
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print(f"granular-fw {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except (ValueError, KeyError, TypeError, OSError) as exc:  # no traceback for bad input or files
+        return _fail(args.command, exc)
 
 
 if __name__ == "__main__":

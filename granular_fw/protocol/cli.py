@@ -48,9 +48,12 @@ def _config(args):
         val = getattr(args, key)
         if val is not None:
             given[key] = _length(val) if typ == "length" else val
-    if args.config:
-        return TensileConfig.from_toml(args.config, **given)
-    return TensileConfig.from_mapping(given)
+    cfg = TensileConfig.from_toml(args.config, **given) if args.config else TensileConfig.from_mapping(given)
+    if cfg.initial_state:
+        from ..preflight import check_h5_file
+
+        check_h5_file(cfg.initial_state, "--initial-state", kind="state")
+    return cfg
 
 
 def _add_options(sp):
@@ -62,10 +65,26 @@ def _add_options(sp):
             sp.add_argument(flag, dest=key, type=str if typ == "length" else typ, default=None, help=hlp)
 
 
+def _check_outputs(args, checkpoint=False):
+    """Refuse unwritable outputs before the first step (a finished run is never lost at the end)."""
+    import os
+
+    from ..preflight import check_output_path
+
+    check_output_path(args.out, what="--out")
+    if checkpoint:
+        check_output_path(args.out + ".ckpt", what="--out (checkpoint)")
+    if getattr(args, "json", None):
+        check_output_path(args.json, what="--json")
+    if getattr(args, "states", None):
+        check_output_path(os.path.join(args.states, "state_phi0.h5"), what="--states")
+
+
 def _cmd_tensile(args):
     from ..physics import tensile_strength_eq33
     from .tensile import run_tensile
 
+    _check_outputs(args, checkpoint=True)
     cfg = _config(args)
     cfg.check()  # refuse a dynamic stretch before building anything
     print(f"stretching at v_b = {cfg.resolved_boundary_speed():.4g} m/s = "
@@ -97,6 +116,7 @@ def _cmd_tensile(args):
 def _cmd_compress(args):
     from .tensile import run_compress
 
+    _check_outputs(args)
     cfg = _config(args)
     targets = args.targets or [cfg.phi_init]
     cfg = cfg.__class__(**{**__import__("attrs").asdict(cfg), "phi_init": max(targets)})

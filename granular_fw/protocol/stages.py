@@ -49,6 +49,7 @@ class Compress(Protocol):
     start_step: int = 0
     #: the largest face speed |dL/dt|/2 over c_s,eff(phi) seen at any update (the cap is max_speed_ratio)
     max_face_ratio: float = 0.0
+    _phi_start: float = attrs.field(default=0.0, alias="_phi_start")
 
     @targets.validator
     def _t(self, attribute, value):
@@ -72,6 +73,7 @@ class Compress(Protocol):
         if not all(sim.periodic):
             raise ValueError("Compress needs a fully periodic box (boundary='compressing_periodic' or 'periodic')")
         self.start_step = sim.step
+        self._phi_start = sim.filling_factor()
         if sim.filling_factor() >= self.targets[-1]:
             raise ValueError(f"the box is already at phi = {sim.filling_factor():.4g} >= target {self.targets[-1]}")
         self.update(sim, context)
@@ -94,6 +96,13 @@ class Compress(Protocol):
                     f"{sim.filling_factor():.3g} with a spanning network: the compression is not static "
                     f"(lower the rate C_v or the cap max_speed_ratio)", PhysicsWarning, stacklevel=2)
 
+    def progress(self, sim):
+        """('compress: phi now -> target', fraction of ln phi covered)."""
+        phi, t = sim.filling_factor(), self.targets[-1]
+        phi0 = self._phi_start if self._phi_start > 0 else phi
+        frac = math.log(phi / phi0) / math.log(t / phi0) if t > phi0 else None
+        return f"compress: phi {phi:.4g} -> {t:g}", frac
+
     def done(self, sim, context):
         phi = sim.filling_factor()
         for t in self.targets:
@@ -109,12 +118,14 @@ class Compress(Protocol):
         sim.box[6:9] = 0.0
 
     def state_dict(self):
-        return {"reached": list(self.reached), "start_step": self.start_step, "max_face_ratio": self.max_face_ratio}
+        return {"reached": list(self.reached), "start_step": self.start_step, "max_face_ratio": self.max_face_ratio,
+                "phi_start": self._phi_start}
 
     def load_state_dict(self, state):
         self.reached = list(state.get("reached", []))
         self.start_step = int(state.get("start_step", 0))
         self.max_face_ratio = float(state.get("max_face_ratio", 0.0))
+        self._phi_start = float(state.get("phi_start", 0.0))
 
 
 @attrs.define
@@ -133,6 +144,9 @@ class Relax(Protocol):
 
     def done(self, sim, context):
         return sim.step - self.start_step >= self.steps
+
+    def progress(self, sim):
+        return f"relax: step {sim.step - self.start_step} of {self.steps}", (sim.step - self.start_step) / self.steps
 
     def state_dict(self):
         return {"start_step": self.start_step}
@@ -216,6 +230,13 @@ class Stretch(Protocol):
         check_boundary_speed(self.boundary_speed, cs, self.phi_init, self.allow_dynamic, self.quasi_static_ratio)
         self.start_step = sim.step
         _set_rates(sim, speed=(2.0 * self.boundary_speed, 0.0, 0.0))
+
+    def progress(self, sim):
+        """('stretch: phi now -> stop', fraction of the way to the phi stop in ln phi)."""
+        phi, stop = sim.filling_factor(), self.stop_phi_ratio * self.phi_init
+        frac = math.log(self.phi_init / phi) / math.log(1.0 / self.stop_phi_ratio)
+        peak = f", peak {self.peak:.4g} Pa" if self.peak > -math.inf else ""
+        return f"stretch: phi {phi:.4g} -> {stop:.4g} (or once P_x falls){peak}", frac
 
     def done(self, sim, context):
         vs = context.get("virial")

@@ -12,7 +12,6 @@ import math
 import os
 import sys
 import time
-import tomllib
 import warnings
 
 import attrs
@@ -141,8 +140,9 @@ class TensileConfig:
 
     @classmethod
     def from_toml(cls, path, **overrides):
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
+        from ..preflight import load_toml
+
+        data = load_toml(path, what="--config")
         return cls.from_mapping({**data, **{k: v for k, v in overrides.items() if v is not None}})
 
     @classmethod
@@ -245,6 +245,9 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5", checkpoint_every: i
     context = {"virial": vs, "stage_steps": {}, "stretch": stretch}
     first, resumed = 0, False
     if resume and os.path.exists(ckpt):
+        from ..preflight import check_h5_file
+
+        check_h5_file(ckpt, f"checkpoint {ckpt!r} (use --fresh to ignore it)", kind="checkpoint")
         extra = sim.restore(ckpt)
         if extra.get("digest") != cfg.digest():
             raise ValueError(f"checkpoint {ckpt} belongs to a different configuration; remove it or change --out")
@@ -256,11 +259,18 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5", checkpoint_every: i
 
     def on_stage_start(sim, idx):
         context["stage_steps"][idx] = sim.step
+        writer.mark_stage(type(stages[idx]).__name__.lower(), sim.step, sim.time)
         # each stage's windows start with it: no partial window straddles two stages
         vs.restart_windows(sim)
         led.restart_windows(sim)
 
     context["on_stage_start"] = on_stage_start
+
+    def status(sim):
+        st = stages[context.get("stage_index", first)]
+        return st.progress(sim) if hasattr(st, "progress") else (st.name, None)
+
+    log.status = status
 
     def checkpoint(sim, idx):
         _write_observables(writer, vs, led)
@@ -284,6 +294,7 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5", checkpoint_every: i
     writer.observe(sim)
     _write_observables(writer, vs, led)
     writer.parameters.update({"result." + k: v for k, v in results.items() if isinstance(v, (int, float, str))})
+    writer.set_results({k: v for k, v in results.items() if k != "plots"})
     writer.flush()
     sim.close()
     if plots:
