@@ -61,6 +61,9 @@ def build_parser():
         _proto = None
     if _proto is not None:
         _proto(sub)
+    from .figures import register as _figure
+
+    _figure(sub)
     try:
         from .sweep.cli import register as _sweep
     except ImportError:

@@ -1,0 +1,66 @@
+"""Issue 9: `granular-fw figure` draws T19's figures from a sweep table, and the 67P radius of T19 4.3."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from granular_fw.figures import FIGURES, comet_67p_radius, make_figure, seed_means
+from granular_fw.materials import material
+from granular_fw.physics import tensile_strength_eq33
+
+
+def _rows():
+    """A synthetic table: P_max = Eq. 33 x (1 + noise) over phi_init, r0, gamma and xi_crit."""
+    rng = np.random.default_rng(1)
+    rows = []
+    grid = ([dict(phi_init=p) for p in (0.02, 0.05, 0.1, 0.2, 0.3, 0.5)]
+            + [dict(phi_init=0.1, radius=r) for r in (0.3e-6, 0.9e-6)]
+            + [dict(phi_init=0.1, surface_energy=g) for g in (0.025, 0.05)]
+            + [dict(phi_init=0.1, critical_rolling_displacement=x) for x in (2e-10, 32e-10)]
+            + [dict(phi_init=0.1, n=4096), dict(phi_init=0.1, boundary_speed=0.01)]
+            + [dict(phi_init=p, material="silicate", radius=0.6e-6) for p in (0.1, 0.2, 0.4)])
+    for g in grid:
+        for seed in (1, 2, 3):
+            r = {"status": "ok", "material": "ice", "radius": 1e-7, "surface_energy": None,
+                 "critical_rolling_displacement": None, "n": 1024, "boundary_speed": None,
+                 "damping_coefficient": 0.01, "seed": seed, **g}
+            over = {k: r[k] for k in ("radius", "surface_energy", "critical_rolling_displacement") if r[k] is not None}
+            pred = float(tensile_strength_eq33(material(r["material"], **over), r["phi_init"]))
+            r["tensile_strength_coarse_Pa"] = pred * (1 + 0.05 * rng.standard_normal())
+            r["eq33_prediction_Pa"] = pred
+            rows.append(r)
+    return rows
+
+
+def test_seed_means():
+    st = seed_means(_rows(), "phi_init", where=lambda r: r["material"] == "ice" and r["radius"] == 1e-7)
+    assert sorted(st) == [0.02, 0.05, 0.1, 0.2, 0.3, 0.5]
+    m, s, n = st[0.02]
+    assert n == 3 and m == pytest.approx(float(tensile_strength_eq33(material("ice"), 0.02)), rel=0.15)
+
+
+@pytest.mark.parametrize("name", ["fig4", "fig5", "fig6", "fig7", "fig8", "fig11", "fig12", "67p"])
+def test_sweep_figures_draw(name, tmp_path):
+    (tmp_path / "table.json").write_text(json.dumps(_rows()))
+    out = make_figure(name, str(tmp_path / "table.json"), str(tmp_path / f"{name}.png"))
+    assert (tmp_path / f"{name}.png").stat().st_size > 5000 and out.endswith(".png")
+
+
+def test_unknown_figure_and_empty_sweep(tmp_path):
+    with pytest.raises(ValueError, match="figure must be one of"):
+        make_figure("fig99", str(tmp_path), "x.png")
+    (tmp_path / "table.json").write_text("[]")
+    with pytest.raises(ValueError, match="no finished runs"):
+        make_figure("fig5", str(tmp_path / "table.json"), str(tmp_path / "x.png"))
+    assert set(FIGURES) >= {"fig3", "fig9", "fig10", "67p"}
+
+
+def test_67p_radius_of_t19():
+    """T19 4.3: 3-200 Pa, phi = 0.20, gamma = 20 mJ m^-2, C = 0.12 -> 3.3-220 um. With F_c = 3 pi gamma R,
+    R = r0/2, Eq. 33 gives 3.1-209 um (T19's numbers are 6 % higher)."""
+    lo, hi = comet_67p_radius(0.12)
+    assert lo == pytest.approx(0.12 * 3 * math.pi * 0.02 * 0.2**1.8 / 400, rel=1e-12)
+    assert lo * 1e6 == pytest.approx(3.3, rel=0.07) and hi * 1e6 == pytest.approx(220, rel=0.07)
+    assert hi / lo == pytest.approx(200 / 3)
