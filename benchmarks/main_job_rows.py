@@ -35,6 +35,9 @@ ROWS = {
     "vb_ratio_0.1": {"boundary_speed_ratio": 0.1},
     # the fast-forwarded compression start against the loose isolated cube: the same P_max
     "isolated_start": {"compression_start": "isolated"},
+    # silicate's low P_max: is it the stretch speed or the compression rate?
+    "silicate_vb_ratio_0.1": {"material": "silicate", "radius": 0.6e-6, "boundary_speed_ratio": 0.1},
+    "silicate_beta_0.25": {"material": "silicate", "radius": 0.6e-6, "max_speed_ratio": 0.25},
     "seed_2": {"seed": 2},
     "seed_3": {"seed": 3},
     "isolated_start_seed_2": {"compression_start": "isolated", "seed": 2},
