@@ -1,6 +1,8 @@
 """Abstract contact model.
 
-A ContactModel is a frozen attrs class of physical parameters (SI) plus small ``@njit`` kernels.
+A ContactModel is a frozen attrs class of physical parameters (SI) plus small ``@njit`` kernels. Most
+laws are composed from parts (``granular_fw.contact.compose``), which write both kernels below; a law
+may also subclass ContactModel directly and write them itself.
 The engine asks it for a *pair kernel* specialised to the effects a scene enables and inlines it into
 the compiled step (closure specialisation, as LIGGGHTS does with templates). Parameter *values* travel
 as a runtime NamedTuple (``params()``), so changing them never recompiles.
@@ -86,8 +88,9 @@ class ContactModel(abc.ABC):
         return _param_type(type(self).__name__, tuple(values))(**values)
 
     @abc.abstractmethod
-    def build_pair_kernel(self, effects: frozenset):
-        """An ``@njit`` pair kernel (contract in the module docstring) with only ``effects`` compiled in."""
+    def build_pair_kernel(self, effects: frozenset, ledger: bool = True):
+        """An ``@njit`` pair kernel (contract in the module docstring) with only ``effects`` compiled in;
+        with ``ledger`` false it books nothing into ``diss`` (the engine passes the flag it compiles)."""
 
     @abc.abstractmethod
     def build_energy_kernel(self, effects: frozenset):
@@ -107,7 +110,8 @@ class ContactModel(abc.ABC):
 
     def describe(self) -> str:
         fields = attrs.fields(type(self)) if attrs.has(type(self)) else ()
-        return f"{type(self).__name__}(" + ", ".join(f"{f.name}={getattr(self, f.name)!r}" for f in fields) + ")"
+        shown = (f for f in fields if f.init)
+        return f"{type(self).__name__}(" + ", ".join(f"{f.name}={getattr(self, f.name)!r}" for f in shown) + ")"
 
 
 @functools.cache

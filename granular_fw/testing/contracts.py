@@ -45,7 +45,7 @@ Checks (each can fail; the assertion message says what broke):
 * ``test_bad_parameters``: NaN in any float field, and every entry of ``bad_parameters``, raise
   ValueError naming the field.
 * ``test_relative_velocity_declared``: a model that declares ``uses_relative_velocity = False``
-  must not read dv (the engine passes zeros then).
+  must not read dv (the engine passes zeros then); one that declares ``True`` must read it.
 """
 
 from __future__ import annotations
@@ -521,8 +521,11 @@ class ContactModelContract:
                     cls(**kwargs)
 
     def test_relative_velocity_declared(self, model):
-        if type(model).uses_relative_velocity:
-            pytest.skip("model declares uses_relative_velocity = True: the engine passes the real dv")
+        """The declaration matches the kernel: with ``uses_relative_velocity = False`` the engine passes
+        dv = 0, so the kernel must not read it; with ``True`` the engine computes dv for every pair every
+        step, so the kernel must read it (a contact made at an approach speed books or damps differently
+        from one made at rest), else the declaration only costs time."""
+        declared = type(model).uses_relative_velocity
         effects = model.check_effects(None)
         pair = model.build_pair_kernel(effects, True)
         p = model.params()
@@ -538,7 +541,12 @@ class ContactModelContract:
                 d = 2 * r0 * (1 - 1e-3 * step)
                 t = pair(p, 0, t, hist, d, 0.0, 0.0, dv[0], dv[1], dv[2], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
                          dt, fc, ti, tj, diss, 0)
-            out.append((fc.copy(), ti.copy(), tj.copy(), hist.copy()))
-        for a, b in zip(*out):
-            assert np.array_equal(a, b), (
+            out.append((fc.copy(), ti.copy(), tj.copy(), hist.copy(), diss.copy()))
+        same = all(np.array_equal(a, b) for a, b in zip(*out))
+        if declared:
+            assert not same, (
+                "the pair kernel never reads dv but declares uses_relative_velocity = True: declare False "
+                "and the engine skips computing it")
+        else:
+            assert all(np.array_equal(a, b) for a, b in list(zip(*out))[:4]), (
                 "the pair kernel reads dv but declares uses_relative_velocity = False (the engine passes 0)")

@@ -40,6 +40,21 @@ def test_registered_through_entry_point():
     assert gf.available("contact_models")["dmt_mindlin"] == "granular-fw-dmt"
 
 
+def test_composed_from_parts():
+    from granular_fw.contact.parts import ViscousDamping
+    from granular_fw_dmt.model import DMTNormal, MindlinCoulomb
+
+    assert DMTMindlin.parts() == dict(normal=DMTNormal, damping=ViscousDamping, tangential=MindlinCoulomb)
+    assert DMTMindlin.effects == ("normal", "damping", "tangential")
+    assert DMTMindlin.history_fields == ("spring_x", "spring_y", "spring_z", "previous_overlap", "previous_rate")
+    assert DMTMindlin.dissipation_channels == ("normal", "damping", "tangential")
+    assert DMTMindlin.stored_channels == ("normal", "tangential")
+    m = DMTMindlin(damping_ratio=0.1, friction_coefficient=0.4)
+    assert m.params().k_tan == m.tangential_stiffness and m.params().mu == 0.4
+    assert m.max_stable_dt() == 1.0 / max(math.sqrt(7 * m.tangential_stiffness / m.mass),
+                                          math.sqrt(4 * m.normal_stiffness / m.mass))
+
+
 def test_dmt_constants():
     m = DMTMindlin(material="ice")
     c = m.constants

@@ -1,0 +1,315 @@
+"""The one pair kernel (and the stored-energy kernel) of a composed law (``compose.ComposedContactModel``).
+
+Everything every law shares is written here once, in this order: geometry; the history read (pointers
+turned by this step's spins) or, for a new contact, its fresh state and the overlap at the start of the
+step; breaking (stored energy of the last state less the trapezoid work of the last force and torques,
+rows zeroed); the normal state and force; the making booking (-U_N less the trapezoid work of the new
+force); damping; the pointer yields in the order sliding, rolling (each books the drop of the shared
+pointer springs' energy less the spring energy of the excess: yield force x slip); the tangential force;
+the rolling and twisting torques; the history and row writes. The contract is in ``contact/base.py``.
+
+Closure specialisation: only the parts a scene enables are referenced (``if T_PTR:`` is a compile-time
+constant, pruned before typing); history columns and ledger channels are integer constants resolved by
+name when the kernel is built; parameter values stay runtime arguments in ``p``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from ._vec import add, axpy, rotate, scale, sub
+from .compose import OVERLAP_FIELD, POINTER_FIELDS
+
+ZERO3 = (0.0, 0.0, 0.0)
+_BUILD_COUNT = [0]
+
+
+def unique_njit(fn, cls, effects, ledger):
+    """njit a built closure under a name unique to its class, effects and flags: numba/LLVM aborted
+    when many same-named closures were compiled into one process (seen with > 12 scene variants)."""
+    _BUILD_COUNT[0] += 1
+    tag = "_".join(sorted(effects)) + ("_ledger" if ledger else "")
+    fn.__name__ = f"{fn.__name__}_{cls.__name__}_{tag}_{_BUILD_COUNT[0]}"
+    fn.__qualname__ = fn.__name__
+    return njit(fn)
+
+
+@njit
+def _absent(*args):  # stands in for the roles of a part that is off (never typed: its branch is pruned)
+    return 0.0
+
+
+class _Layout:
+    """Structure flags, resolved roles, history columns and channels of ``law`` for ``effects``."""
+
+    def __init__(self, law, effects):
+        parts = law.parts()
+        on = {s: p for s, p in parts.items() if p.effect in effects}
+        self.normal = parts["normal"]
+        self.damping = "damping" in on
+        t = on.get("tangential")
+        self.t_ptr = t is not None and t.pointers
+        self.t_vec = t is not None and not t.pointers
+        self.r_ptr = "rolling" in on
+        self.twisting = "twisting" in on
+        self.pointers = self.t_ptr or self.r_ptr
+        col = {name: c for c, name in enumerate(law.history_fields)}
+        self.c_ptr = col.get(POINTER_FIELDS[0], 0)
+        self.c_delta = col[OVERLAP_FIELD]
+        self.c_n = col[self.normal.history[0]] if self.normal.history else 0
+        self.c_rate = col[parts["damping"].history[0]] if self.damping else 0
+        self.c_t = col[t.history[0]] if self.t_vec else 0
+        self.c_phi = col[parts["twisting"].history[0]] if self.twisting else 0
+        dch = {name: c for c, name in enumerate(law.dissipation_channels)}
+        sch = {name: c for c, name in enumerate(law.stored_channels)}
+
+        def channel(table, slot, what):
+            names = getattr(parts[slot], what) if slot in on else ()
+            return table[names[0]] if names else 0
+
+        self.d = {s: channel(dch, s, "dissipation") for s in ("normal", "damping", "tangential", "rolling", "twisting")}
+        self.s = {s: channel(sch, s, "stored") for s in ("normal", "tangential", "rolling", "twisting")}
+        self.on = on
+        self.law = law
+
+    def role(self, slot, role):
+        return self.law.kernel(slot, role) if slot in self.on else _absent
+
+
+def build_pair(law, effects, ledger):
+    """The pair kernel of ``law`` (a ComposedContactModel class) with only ``effects`` compiled in."""
+    L = _Layout(law, effects)
+    LEDGER = bool(ledger)
+    DAMPING, T_PTR, T_VEC, R_PTR, TWISTING, POINTERS = L.damping, L.t_ptr, L.t_vec, L.r_ptr, L.twisting, L.pointers
+    N_STATE = bool(L.normal.history)
+    MIDPOINT = bool(L.normal.midpoint_rule)
+    BOOK_SEEDED = bool(L.normal.book_seeded)
+    FRESH = float(L.normal.fresh_state)
+    C_P, C_DELTA, C_N, C_RATE, C_T, C_PHI = L.c_ptr, L.c_delta, L.c_n, L.c_rate, L.c_t, L.c_phi
+    D_N, D_D, D_T, D_R, D_W = (L.d[s] for s in ("normal", "damping", "tangential", "rolling", "twisting"))
+    normal_state, normal_force, normal_energy = (L.role("normal", r) for r in ("state", "force", "energy"))
+    detaches = L.role("normal", "detaches")
+    must_detach = L.role("normal", "must_detach") if MIDPOINT else _absent
+    friction_load = L.role("normal", "friction_load") if T_VEC else _absent
+    damping_force, damping_dissipation = L.role("damping", "force"), L.role("damping", "dissipation")
+    if T_PTR:
+        t_yield, t_energy, t_force, t_excess = (L.role("tangential", r) for r in ("yield", "energy", "force", "excess"))
+        t_spring = _absent
+    else:
+        t_spring, t_energy = L.role("tangential", "spring"), L.role("tangential", "energy")
+        t_yield = t_force = t_excess = _absent
+    r_yield, r_energy, r_torque, r_excess = (L.role("rolling", r) for r in ("yield", "energy", "torque", "excess"))
+    w_yield, w_energy, w_torque, w_dissipation = (
+        L.role("twisting", r) for r in ("yield", "energy", "torque", "dissipation"))
+
+    def springs(p, ni, nj, n):
+        """Energy of the pointer springs (sliding and rolling share the pointers)."""
+        e = 0.0
+        if T_PTR:
+            e += t_energy(p, ni, nj, n)
+        if R_PTR:
+            e += r_energy(p, ni, nj)
+        return e
+
+    springs = unique_njit(springs, law, effects, LEDGER)
+
+    def pair(p, k, touching, hist, dx, dy, dz, dvx, dvy, dvz,
+             thix, thiy, thiz, thjx, thjy, thjz, dt, fc, ti, tj, diss, row):
+        d2 = dx * dx + dy * dy + dz * dz
+        if touching == 0 and d2 > p.contact_distance_sq:
+            return 0
+        d = math.sqrt(d2)
+        n = (dx / d, dy / d, dz / d)
+        delta = 2.0 * p.r0 - d
+        made = touching != 1
+        if made:
+            # creation at delta >= 0 (or seeded): pointers along the line of centres
+            ni = (-n[0], -n[1], -n[2])
+            nj = n
+            s = ZERO3
+            phi = 0.0
+            x_old = FRESH
+            rate_old = 0.0
+            if touching == 2:
+                delta_old = delta  # seeded contact: no approach speed
+            else:
+                # overlap at the start of this step, from the relative displacement dt * dv. Not
+                # clamped at 0: a pair that already overlaps at t = 0 then gets its real normal
+                # velocity as damping rate, not delta/dt (a spurious kick and loss ~ 1/dt)
+                ex = dx - dt * dvx
+                ey = dy - dt * dvy
+                ez = dz - dt * dvz
+                delta_old = 2.0 * p.r0 - math.sqrt(ex * ex + ey * ey + ez * ez)
+        else:
+            ni = n
+            nj = n
+            if POINTERS:
+                ni = rotate((hist[k, C_P], hist[k, C_P + 1], hist[k, C_P + 2]), (thix, thiy, thiz))
+                nj = rotate((hist[k, C_P + 3], hist[k, C_P + 4], hist[k, C_P + 5]), (thjx, thjy, thjz))
+            s = ZERO3
+            if T_VEC:
+                s = (hist[k, C_T], hist[k, C_T + 1], hist[k, C_T + 2])
+            phi = 0.0
+            if TWISTING:
+                phi = hist[k, C_PHI]
+            delta_old = hist[k, C_DELTA]
+            x_old = delta_old
+            if N_STATE:
+                x_old = hist[k, C_N]
+            rate_old = 0.0
+            if DAMPING:
+                rate_old = hist[k, C_RATE]
+            if detaches(p, delta):
+                # break: the stored energy of the last state is lost, less the work the pair's last
+                # force and torques do in this step (trapezoid rule, as velocity Verlet sees it)
+                lost = normal_energy(p, x_old)
+                if POINTERS:
+                    lost += springs(p, ni, nj, n)
+                if T_VEC:
+                    lost += t_energy(p, s)
+                if TWISTING:
+                    lost += w_energy(p, phi)
+                work = 0.5 * (dt * (fc[k, 0] * dvx + fc[k, 1] * dvy + fc[k, 2] * dvz)
+                              + ti[k, 0] * thix + ti[k, 1] * thiy + ti[k, 2] * thiz
+                              + tj[k, 0] * thjx + tj[k, 1] * thjy + tj[k, 2] * thjz)
+                res = lost - work
+                gone = True
+                if MIDPOINT:
+                    gone = res >= 0.0 or must_detach(p, delta)
+                if gone:
+                    if LEDGER:
+                        diss[row, D_N] += res
+                    for a in range(3):
+                        fc[k, a] = 0.0
+                        ti[k, a] = 0.0
+                        tj[k, a] = 0.0
+                    return 0
+        x = normal_state(p, delta, x_old)
+        fn = normal_force(p, x)
+        if made:
+            # stored energy appears (-U_N: the snap-in), less the work of the new force during this
+            # step (trapezoid, half the step): keeps the ledger exact
+            work = 0.0
+            if touching != 2:
+                work = 0.5 * fn * (delta_old - delta)
+            res = -(normal_energy(p, x) + work)
+            if MIDPOINT:
+                if touching == 0 and res < 0.0 and delta_old < 0.0:
+                    return 0  # mid-point rule: make it next step
+            if LEDGER:
+                if BOOK_SEEDED or touching != 2:
+                    diss[row, D_N] += res
+        if T_VEC:
+            load = friction_load(p, delta, x)
+        if DAMPING:
+            rate = (delta - delta_old) / dt  # backward difference: correct across moving images
+            fn += damping_force(p, rate)
+            if LEDGER:
+                diss[row, D_D] += damping_dissipation(p, rate, rate_old, made, dt)
+            hist[k, C_RATE] = rate
+        f = scale(fn, n)
+        tqi = ZERO3
+        tqj = ZERO3
+        # inelastic pointer corrections, sliding then rolling (W07 appendix). Each books the drop of
+        # all spring energy it causes less the spring energy of the excess: that is yield force x slip,
+        # the work velocity Verlet's trapezoid rule actually removes (docs/model.md, "ledger").
+        if T_PTR:
+            mi, mj, excess = t_yield(p, ni, nj, n)
+            if excess > 0.0:
+                if LEDGER:
+                    diss[row, D_T] += springs(p, ni, nj, n) - springs(p, mi, mj, n) - t_excess(p, excess)
+                ni = mi
+                nj = mj
+        if R_PTR:
+            mi, mj, excess = r_yield(p, ni, nj)
+            if excess > 0.0:
+                if LEDGER:
+                    diss[row, D_R] += springs(p, ni, nj, n) - springs(p, mi, mj, n) - r_excess(p, excess)
+                ni = mi
+                nj = mj
+        if T_PTR:
+            fs, tsi, tsj = t_force(p, ni, nj, n, d)
+            f = add(f, fs)
+            tqi = add(tqi, tsi)
+            tqj = add(tqj, tsj)
+        if T_VEC:
+            s, fs, tsi, tsj, slip = t_spring(p, s, made, n, d, (dvx, dvy, dvz), (thix, thiy, thiz),
+                                             (thjx, thjy, thjz), dt, load)
+            if LEDGER:
+                diss[row, D_T] += slip
+            f = add(f, fs)
+            tqi = add(tqi, tsi)
+            tqj = add(tqj, tsj)
+        if R_PTR:
+            tr = r_torque(p, ni, nj)
+            tqi = add(tqi, tr)
+            tqj = sub(tqj, tr)
+        if TWISTING:
+            phi += (thix - thjx) * n[0] + (thiy - thjy) * n[1] + (thiz - thjz) * n[2]
+            clipped = w_yield(p, phi)
+            if LEDGER:
+                diss[row, D_W] += w_dissipation(p, phi, clipped)
+            phi = clipped
+            tw = w_torque(p, phi)
+            tqi = axpy(-tw, n, tqi)
+            tqj = axpy(tw, n, tqj)
+            hist[k, C_PHI] = phi
+        if POINTERS:
+            hist[k, C_P] = ni[0]
+            hist[k, C_P + 1] = ni[1]
+            hist[k, C_P + 2] = ni[2]
+            hist[k, C_P + 3] = nj[0]
+            hist[k, C_P + 4] = nj[1]
+            hist[k, C_P + 5] = nj[2]
+        if T_VEC:
+            hist[k, C_T] = s[0]
+            hist[k, C_T + 1] = s[1]
+            hist[k, C_T + 2] = s[2]
+        hist[k, C_DELTA] = delta
+        if N_STATE:
+            hist[k, C_N] = x
+        for a in range(3):
+            fc[k, a] = f[a]
+            ti[k, a] = tqi[a]
+            tj[k, a] = tqj[a]
+        return 1
+
+    return unique_njit(pair, law, effects, LEDGER)
+
+
+def build_energy(law, effects):
+    """The stored-energy kernel ``energy(p, k, hist, dx, dy, dz, out)`` per ``law.stored_channels``."""
+    L = _Layout(law, effects)
+    T_PTR, T_VEC, R_PTR, TWISTING, POINTERS = L.t_ptr, L.t_vec, L.r_ptr, L.twisting, L.pointers
+    N_STATE = bool(L.normal.history)
+    C_P, C_N, C_T, C_PHI = L.c_ptr, L.c_n, L.c_t, L.c_phi
+    S_N, S_T, S_R, S_W = (L.s[s] for s in ("normal", "tangential", "rolling", "twisting"))
+    normal_energy = L.role("normal", "energy")
+    t_energy = L.role("tangential", "energy")
+    r_energy = L.role("rolling", "energy")
+    w_energy = L.role("twisting", "energy")
+
+    def energy(p, k, hist, dx, dy, dz, out):
+        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        n = (dx / d, dy / d, dz / d)
+        ni = n
+        nj = n
+        if POINTERS:
+            ni = (hist[k, C_P], hist[k, C_P + 1], hist[k, C_P + 2])
+            nj = (hist[k, C_P + 3], hist[k, C_P + 4], hist[k, C_P + 5])
+        if N_STATE:
+            out[S_N] += normal_energy(p, hist[k, C_N])
+        else:
+            out[S_N] += normal_energy(p, 2.0 * p.r0 - d)
+        if T_PTR:
+            out[S_T] += t_energy(p, ni, nj, n)
+        if T_VEC:
+            out[S_T] += t_energy(p, (hist[k, C_T], hist[k, C_T + 1], hist[k, C_T + 2]))
+        if R_PTR:
+            out[S_R] += r_energy(p, ni, nj)
+        if TWISTING:
+            out[S_W] += w_energy(p, hist[k, C_PHI])
+
+    return unique_njit(energy, law, effects, True)

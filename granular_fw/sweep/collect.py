@@ -1,0 +1,220 @@
+"""A sweep directory's files, and ``granular-fw collect DIR``: one table (``DIR/table.csv``,
+``DIR/table.json``) of every run of a sweep.
+
+``DIR/runs/<hash>.json`` (a result) or ``<hash>.error.json`` (a failure), ``DIR/states/<state hash>/``
+(compressed states, ``done.json`` written last), ``DIR/work/`` (checkpoints of runs in flight),
+``DIR/logs/``, ``DIR/manifest.json`` (the runs of each grid swept into DIR).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import datetime
+import glob
+import io
+import json
+import math
+import os
+import subprocess
+import tempfile
+
+from .grid import config_keys, state_hash
+
+def _clean(v):
+    return None if isinstance(v, float) and not math.isfinite(v) else v
+
+
+def atomic_write_json(path, obj) -> None:
+    """Write JSON so that readers see the old file or the whole new one: temp file, fsync, os.replace."""
+    d = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=d)
+    try:
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; results are for everyone who reads DIR
+        with os.fdopen(fd, "w") as fh:
+            json.dump(obj, fh, indent=1, sort_keys=True, allow_nan=False, default=str)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    with contextlib.suppress(OSError):  # make the rename durable
+        dfd = os.open(d, os.O_RDONLY)
+        try:
+            os.fsync(dfd)
+        finally:
+            os.close(dfd)
+
+
+def read_json(path, default=None):
+    try:
+        with open(path) as fh:
+            return json.load(fh)
+    except (FileNotFoundError, json.JSONDecodeError):
+        return default
+
+
+def result_path(out, h):
+    return os.path.join(out, "runs", h + ".json")
+
+
+def error_path(out, h):
+    return os.path.join(out, "runs", h + ".error.json")
+
+
+def states_done_path(out, sh):
+    return os.path.join(out, "states", sh, "done.json")
+
+
+def ready_states(out, sh) -> dict:
+    """{phi_init: state file} of a finished compression (``done.json`` is written after all its states)."""
+    info = read_json(states_done_path(out, sh), {})
+    d = os.path.dirname(states_done_path(out, sh))
+    return {float(k): os.path.join(d, f) for k, f in info.get("states", {}).items() if os.path.isfile(os.path.join(d, f))}
+
+
+def package_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("granular-fw")
+    except Exception:  # not installed: the source tree's version
+        from .. import __version__
+
+        return __version__
+
+
+def code_commit():
+    """The git commit of the package source, '+dirty' with uncommitted changes; None outside git."""
+    src = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=src, capture_output=True, text=True, timeout=10)
+        if head.returncode:
+            return None
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "."], cwd=src,
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+        return head.stdout.strip() + ("+dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def _now():
+    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+
+
+
+# the columns a reader looks for first; every other scalar result follows
+PRIMARY = ("tensile_strength_coarse_Pa", "tensile_strength_Pa", "phi_at_peak_coarse_over_phi_init",
+           "phi_at_peak_over_phi_init", "eq33_prediction_Pa", "phi_init_measured", "steps", "stretch_steps",
+           "particle_steps", "wall_time_s")
+TRAILER = ("compress_steps", "compress_particle_steps", "compress_wall_time_s", "version", "commit", "finished",
+           "error")
+# columns that differ between two identical sweeps (timings, provenance)
+VOLATILE = ("wall_time_s", "compress_wall_time_s", "finished", "commit", "task_wall_s")
+
+
+def _hashes(out, grids=None, all_runs=False):
+    man = read_json(os.path.join(out, "manifest.json"), {"grids": {}})
+    if all_runs or not man["grids"]:
+        names = glob.glob(os.path.join(out, "runs", "*.json"))
+        return sorted({os.path.basename(p).split(".")[0] for p in names})
+    unknown = sorted(set(grids or ()) - set(man["grids"]))
+    if unknown:
+        raise ValueError(f"no grid {unknown} in {out}/manifest.json; grids there: {sorted(man['grids'])}")
+    hs = []
+    for name, g in man["grids"].items():
+        if grids is None or name in grids:
+            hs += g["runs"]
+    return list(dict.fromkeys(hs))
+
+
+def _compression(out, sh, phi):
+    """Steps and wall time of the compression that made the state this run started from."""
+    info = read_json(states_done_path(out, sh), {})
+    for c in info.get("compressions", []):
+        if phi in c.get("targets", []):
+            return {"compress_steps": c["steps"], "compress_particle_steps": c["steps"] * c.get("n", 0),
+                    "compress_wall_time_s": c.get("wall_time_s")}
+    return {}
+
+
+def _sortable(v):
+    if v is None:
+        return (0, 0.0, "")
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        return (1, float(v), "")
+    return (2, 0.0, str(v))
+
+
+def collect_rows(out, grids=None, all_runs=False) -> list[dict]:
+    """Rows of settings, seed, results, provenance and status (ok, failed or pending), sorted by settings."""
+    keys = [k for k in config_keys() if k not in ("threads", "initial_state", "frames", "seed")] + ["seed"]
+    rows = []
+    for h in _hashes(out, grids, all_runs):
+        rec, err = read_json(result_path(out, h)), read_json(error_path(out, h))
+        src = rec or err
+        if src is None:  # listed by the manifest, not run yet
+            rows.append({"hash": h, "status": "pending"})
+            continue
+        settings = src["settings"]
+        row = {"hash": h, "status": "ok" if rec else "failed"}
+        row.update({k: settings.get(k) for k in keys})
+        row.update({k: v for k, v in settings.items() if k not in row})
+        if rec:
+            for k, v in rec["results"].items():  # a result named like a setting (phi_init): <key>_measured
+                row[k + "_measured" if k in settings or k in ("hash", "status") else k] = v
+            row.update(_compression(out, rec.get("state_hash") or state_hash(settings), settings.get("phi_init")))
+        else:
+            row["error"] = f"{err.get('stage', '')}: {err['error']}"
+        row.update({k: src.get(k) for k in ("version", "commit", "finished")})
+        rows.append(row)
+    rows.sort(key=lambda r: ([_sortable(r.get(k)) for k in keys], r["hash"]))
+    return rows
+
+
+def columns(rows) -> list[str]:
+    seen = list(dict.fromkeys(k for r in rows for k in r))
+    head = [k for k in seen if k not in PRIMARY and k not in TRAILER]
+    n_settings = next((i for i, k in enumerate(head) if k == "seed"), len(head) - 1) + 1
+    rest = sorted(head[n_settings:])
+    return head[:n_settings] + [k for k in PRIMARY if k in seen] + rest + [k for k in TRAILER if k in seen]
+
+
+def write_table(out, rows) -> tuple[str, str]:
+    """``table.json`` (a list of rows, nulls for blanks) and ``table.csv`` (repr floats: exact round trip)."""
+    cols = columns(rows)
+    full = [{c: _clean(r.get(c)) for c in cols} for r in rows]
+    jpath, cpath = os.path.join(out, "table.json"), os.path.join(out, "table.csv")
+    atomic_write_json(jpath, full)
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
+    w.writeheader()
+    for r in full:
+        w.writerow({c: "" if v is None else v for c, v in r.items()})
+    tmp = cpath + ".tmp"
+    with open(tmp, "w", newline="") as fh:
+        fh.write(buf.getvalue())
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, cpath)
+    return cpath, jpath
+
+
+def collect(out, grids=None, all_runs=False):
+    """Collect and write the table; returns (rows, csv path, json path)."""
+    out = os.path.abspath(out)
+    if not os.path.isdir(os.path.join(out, "runs")):
+        raise ValueError(f"{out} is not a sweep directory (no runs/ folder)")
+    rows = collect_rows(out, grids, all_runs)
+    return (rows, *write_table(out, rows))
+
+
+def load_table(path) -> list[dict]:
+    """Rows of a sweep directory (collected now) or of a ``table.json``."""
+    if os.path.isdir(path):
+        return collect_rows(os.path.abspath(path))
+    import json
+
+    with open(path) as fh:
+        return json.load(fh)

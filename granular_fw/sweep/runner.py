@@ -1,0 +1,431 @@
+"""Execute a grid: one compression per (seed, physics, compression settings), cached in ``DIR/states/``,
+then one stretch per run, each result written atomically to ``DIR/runs/<hash>.json``.
+
+Tasks run on a local process pool ('spawn', one single-threaded worker per core) or on dask.distributed.
+A run already in ``runs/`` is skipped, so rerunning the same command resumes; a run killed in flight
+resumes from its checkpoint (``DIR/work/<hash>.h5.ckpt``); a failed run writes ``runs/<hash>.error.json``
+and the sweep goes on.
+"""
+
+from __future__ import annotations
+
+import collections
+import concurrent.futures as cf
+import contextlib
+import glob
+import multiprocessing
+import os
+import sys
+import threading
+import time
+import traceback
+import warnings
+
+from .collect import (_clean, _now, atomic_write_json, code_commit, error_path, package_version, read_json, ready_states,
+                      result_path, states_done_path)
+from .grid import NS_PER_PARTICLE_STEP as NS_PER_STEP
+from .grid import estimate_compress_steps, estimate_stretch_steps, run_hash, state_hash, state_settings
+
+WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_WAIT_POLICY": "passive"}
+_BLAS_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+# --- worker side ---
+
+_GUARD = []
+
+
+def _die_with_parent():
+    """A worker exits when the sweep that started it dies (kill -9), so no orphan writes behind a rerun."""
+    if _GUARD or multiprocessing.parent_process() is None:
+        return
+    _GUARD.append(True)
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(Exception):
+            import ctypes
+            import signal
+
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
+    ppid = os.getppid()
+
+    def watch():
+        while os.getppid() == ppid:
+            time.sleep(1.0)
+        os._exit(3)
+
+    threading.Thread(target=watch, daemon=True, name="die-with-parent").start()
+
+
+def worker_init():
+    os.environ.update(WORKER_ENV)
+    for k, v in _BLAS_ENV.items():
+        os.environ.setdefault(k, v)
+    _die_with_parent()
+
+
+@contextlib.contextmanager
+def _captured(log_path):
+    """Send a task's log lines, prints and warnings to its log file; yields (stream, caught warnings)."""
+    os.makedirs(os.path.dirname(log_path), exist_ok=True)
+    with open(log_path, "a", buffering=1) as fh, contextlib.redirect_stdout(fh), contextlib.redirect_stderr(fh), \
+            warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fh.write(f"--- {_now()} pid {os.getpid()}\n")
+        try:
+            yield fh, caught
+        finally:
+            for w in caught:
+                fh.write(f"warning: {w.category.__name__}: {w.message}\n")
+
+
+def _warning_list(caught):
+    return list(dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught))[:20]
+
+
+def _error_record(exc, **extra):
+    return {"ok": False, "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(), **extra}
+
+
+def compress_task(out, sh, settings, targets, meta):
+    """Compress once to every target phi_init; write the states and, last, ``states/<sh>/done.json``."""
+    worker_init()
+    t0 = time.perf_counter()
+    sdir = os.path.join(out, "states", sh)
+    try:
+        from ..protocol.tensile import TensileConfig, run_compress
+
+        os.makedirs(sdir, exist_ok=True)
+        cfg = TensileConfig.from_mapping({**settings, "phi_init": max(targets), "threads": 1})
+        with _captured(os.path.join(sdir, "compress.log")) as (log, caught):
+            res = run_compress(cfg, sorted(targets), out=os.path.join(sdir, "compress.h5"), log_stream=log,
+                               states_dir=sdir)
+        missing = [t for t in targets if t not in res["states"]]
+        if missing:
+            raise RuntimeError(f"the compression ended without reaching phi = {missing}")
+        info = read_json(states_done_path(out, sh), {"settings": state_settings(settings), "states": {},
+                                                     "compressions": []})
+        info["states"].update({repr(float(t)): os.path.basename(p) for t, p in res["states"].items()})
+        info["compressions"].append({"targets": sorted(targets), "steps": int(res["steps"]), "n": cfg.n,
+                                     "wall_time_s": res["wall_time_s"], "finished": _now(),
+                                     "warnings": _warning_list(caught), **meta})
+        atomic_write_json(states_done_path(out, sh), info)
+        return {"ok": True, "steps": int(res["steps"]), "wall": time.perf_counter() - t0}
+    except Exception as exc:
+        return _error_record(exc)
+
+
+def stretch_task(out, h, sh, settings, state_file, checkpoint_every, h5md, meta):
+    """Stretch one run from its state (resuming its checkpoint); write ``runs/<h>.json`` or ``.error.json``."""
+    worker_init()
+    t0 = time.perf_counter()
+    try:
+        from ..protocol.tensile import TensileConfig, run_tensile
+
+        cfg = TensileConfig.from_mapping({**settings, "threads": 1, "initial_state": state_file})
+        work = os.path.join(out, "work", h + ".h5")
+        kw = dict(out=work, checkpoint_every=checkpoint_every, resume=True, plots=False)
+        with _captured(os.path.join(out, "logs", h + ".log")) as (log, caught):
+            try:
+                res = run_tensile(cfg, log_stream=log, **kw)
+            except ValueError as exc:  # a checkpoint of another configuration (e.g. DIR was moved)
+                if "different configuration" not in str(exc):
+                    raise
+                os.remove(work + ".ckpt")
+                res = run_tensile(cfg, log_stream=log, **kw)
+        if "interrupted_at_step" in res:
+            raise RuntimeError(f"run_tensile stopped early at step {res['interrupted_at_step']}")
+        results = {k: _clean(v) for k, v in res.items() if v is None or isinstance(v, (bool, int, float, str))}
+        if h5md:
+            os.makedirs(os.path.join(out, "h5md"), exist_ok=True)
+            os.replace(work, os.path.join(out, "h5md", h + ".h5"))
+        elif os.path.exists(work):
+            os.remove(work)
+        atomic_write_json(result_path(out, h), {
+            "hash": h, "state_hash": sh, "settings": settings, "results": results, "finished": _now(),
+            "task_wall_s": time.perf_counter() - t0, "warnings": _warning_list(caught), **meta})
+        with contextlib.suppress(FileNotFoundError):
+            os.remove(error_path(out, h))
+        return {"ok": True, "wall": time.perf_counter() - t0}
+    except Exception as exc:
+        rec = _error_record(exc)
+        write_error(out, h, sh, settings, "stretch", rec, meta)
+        return {**rec, "recorded": True}
+
+
+def write_error(out, h, sh, settings, stage, rec, meta):
+    atomic_write_json(error_path(out, h), {
+        "hash": h, "state_hash": sh, "settings": settings, "stage": stage, "error": rec["error"],
+        "traceback": rec.get("traceback", ""), "finished": _now(), **meta})
+
+
+# --- parent side ---
+
+class _Progress:
+    """done / total, failures, ETA from the cost model: a tqdm bar on a TTY, else a line every ``every`` s."""
+
+    def __init__(self, total, done, stream, every=30.0):
+        self.stream, self.every, self.t0, self.last = stream, every, time.time(), 0.0
+        self.bar = None
+        if hasattr(stream, "isatty") and stream.isatty():
+            with contextlib.suppress(ImportError):
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=total, initial=done, unit="run", file=stream, dynamic_ncols=True,
+                                bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}{postfix}]")
+        self.total = total
+
+    def update(self, done, failed, running, cost_done, cost_left, force=False):
+        el = time.time() - self.t0
+        eta = _fmt(el * cost_left / cost_done) if cost_done > 0 else "?"
+        text = f"{failed} failed, {running} running, ETA {eta}"
+        if self.bar is not None:
+            self.bar.n = done + failed
+            self.bar.set_postfix_str(text, refresh=True)
+        elif force or time.time() - self.last >= self.every:
+            self.last = time.time()
+            print(f"sweep: {done}/{self.total} runs done, {text} (elapsed {_fmt(el)})", file=self.stream, flush=True)
+
+    def note(self, text):
+        if self.bar is not None:
+            self.bar.write(text, file=self.stream)
+        else:
+            print(text, file=self.stream, flush=True)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _fmt(s):
+    s = int(round(s))
+    return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
+
+
+@contextlib.contextmanager
+def _env(values):
+    old = {k: os.environ.get(k) for k in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def make_executor(workers, dask=None):
+    """(executor, capacity(), close()) for the local pool or dask.distributed."""
+    if dask is None:
+        ex = cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                                    initializer=worker_init)
+        return ex, (lambda: workers), (lambda: ex.shutdown(wait=True, cancel_futures=True))
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise RuntimeError("--dask needs dask.distributed: pip install 'granular-fw[dask]' "
+                           "(or pip install 'dask[distributed]')") from None
+    cluster = None
+    if dask == "local":
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, env=dict(WORKER_ENV),
+                               dashboard_address=None)
+        client = Client(cluster)
+    else:
+        client = Client(dask)
+    cache = [0.0, workers]
+
+    def capacity():  # the cluster's threads, re-read every 10 s (adaptive clusters grow)
+        if time.time() - cache[0] > 10:
+            cache[0], cache[1] = time.time(), max(1, sum(client.nthreads().values()))
+        return cache[1]
+
+    def close():
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+    return client.get_executor(pure=False), capacity, close
+
+
+@contextlib.contextmanager
+def _lock(out):
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover
+        yield
+        return
+    fh = open(os.path.join(out, ".lock"), "a+")
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        fh.close()
+        raise RuntimeError(f"another sweep is writing {out}; wait for it or use another --out") from None
+    try:
+        yield
+    finally:
+        fh.close()
+
+
+def plan(grid, out):
+    """What is left to do: runs by hash, the pending runs grouped by state, the compressions needed."""
+    runs = {run_hash(s): s for s in grid.runs}
+    done = {h for h in runs if os.path.exists(result_path(out, h))}
+    failed = {h for h in runs if h not in done and os.path.exists(error_path(out, h))}
+    groups = collections.OrderedDict()
+    for h, s in runs.items():
+        if h not in done:
+            groups.setdefault(state_hash(s), []).append(h)
+    need = {}
+    for sh, hs in groups.items():
+        missing = sorted({runs[h]["phi_init"] for h in hs} - set(ready_states(out, sh)))
+        if missing:
+            need[sh] = tuple(missing)
+    return runs, done, failed, groups, need
+
+
+def estimate(grid, out, workers=1):
+    """Runs, compressions and estimated cost (particle-steps, core-hours) of what is left."""
+    runs, done, failed, groups, need = plan(union(grid), out)
+    comp = {sh: estimate_compress_steps(runs[groups[sh][0]], max(t)) * runs[groups[sh][0]]["n"] for sh, t in need.items()}
+    stre = {h: estimate_stretch_steps(runs[h]) * runs[h]["n"] for hs in groups.values() for h in hs}
+    ps = sum(comp.values()) + sum(stre.values())
+    core_h = ps * NS_PER_STEP / 3600
+    return {"runs": len(runs), "done": len(done), "failed": len(failed), "to_run": len(runs) - len(done),
+            "compressions": len(need), "particle_steps": ps, "compress_particle_steps": sum(comp.values()),
+            "core_hours": core_h, "wall_hours": core_h / max(1, workers), "_costs": (comp, stre)}
+
+
+def union(grids):
+    """One grid of the runs of several (each run once), so that they share one pool and their states."""
+    from .grid import Grid
+
+    if not isinstance(grids, (list, tuple)):
+        return grids
+    runs = list({run_hash(s): s for g in grids for s in g.runs}.values())
+    opts = {k: v for g in reversed(grids) for k, v in g.options.items()}
+    return Grid(name="+".join(g.name for g in grids), runs=runs, options=opts, source="")
+
+
+def run_sweep(grids, out, workers=None, dask=None, h5md=False, checkpoint_every=None, retry_failed=True,
+              stream=None, every=30.0) -> dict:
+    """Run every run of ``grids`` (a Grid or a list) not yet in ``out/runs``; returns counts. See the
+    module docstring."""
+    stream = sys.stderr if stream is None else stream
+    out = os.path.abspath(out)
+    workers = int(workers or os.cpu_count() or 1)
+    parts = grids if isinstance(grids, (list, tuple)) else [grids]
+    grid = union(grids)
+    checkpoint_every = int(checkpoint_every or grid.checkpoint_every or 100_000)
+    for sub in ("runs", "states", "work", "logs"):
+        os.makedirs(os.path.join(out, sub), exist_ok=True)
+    meta = {"version": package_version(), "commit": code_commit()}
+    with _lock(out):
+        for pat in ("runs/.tmp-*", "work/.*.tmp", "work/.ckpt-*", "states/*/.ckpt-*", "states/*/.*.tmp",
+                    "states/*/.tmp-*"):
+            for tmp in glob.glob(os.path.join(out, pat)):  # temp files of a sweep killed mid-write
+                with contextlib.suppress(OSError):
+                    os.remove(tmp)
+        man = read_json(os.path.join(out, "manifest.json"), {"grids": {}})
+        for g in parts:
+            man["grids"][g.name] = {"runs": [run_hash(s) for s in g.runs], "source": g.source, "updated": _now()}
+        atomic_write_json(os.path.join(out, "manifest.json"), man)
+        est = estimate(grid, out, workers)
+        runs, done0, failed0, groups, need = plan(grid, out)
+        comp_cost, stretch_cost = est["_costs"]
+        todo = {h for hs in groups.values() for h in hs if retry_failed or h not in failed0}
+        # queues served costliest first (longest-processing-time order: the sweep ends soonest)
+        ready = [h for sh, hs in groups.items() if sh not in need for h in hs if h in todo]
+        to_compress = [(sh, t) for sh, t in need.items() if any(h in todo for h in groups[sh])]
+        group_cost = {sh: comp_cost.get(sh, 0.0) + sum(stretch_cost[h] for h in hs if h in todo)
+                      for sh, hs in groups.items()}
+        state_files = {sh: ready_states(out, sh) for sh in groups}
+        n_done, n_failed = len(done0), 0
+        cost_done, cost_left = 0.0, sum(comp_cost[sh] for sh, _ in to_compress) + sum(stretch_cost[h] for h in todo)
+
+        def take(queue, cost):
+            return queue.pop(max(range(len(queue)), key=lambda i: cost(queue[i])))
+
+        prog = _Progress(len(runs), n_done, stream, every)
+        prog.note(f"sweep {grid.name}: {len(runs)} runs, {n_done} done, {len(todo)} to run "
+                  f"({len(to_compress)} compressions), ~{est['core_hours']:.2g} core-hours; {workers} "
+                  f"{'dask ' + dask if dask else 'local'} workers; results in {out}")
+        crashes = collections.Counter()
+        t0 = time.time()
+        with _env({**WORKER_ENV, **{k: os.environ.get(k, v) for k, v in _BLAS_ENV.items()}}):
+            pool = []  # (executor, capacity, close), made at the first task: nothing to run, no workers
+            inflight = {}
+
+            def capacity():
+                return pool[0][1]() if pool else workers
+
+            def submit(item):
+                if not pool:
+                    pool.append(make_executor(workers, dask))
+                ex = pool[0][0]
+                if item[0] == "s":
+                    h = item[1]
+                    s = runs[h]
+                    fut = ex.submit(stretch_task, out, h, state_hash(s), s, state_files[state_hash(s)][s["phi_init"]],
+                                    checkpoint_every, h5md, meta)
+                else:
+                    sh, targets = item[1]
+                    fut = ex.submit(compress_task, out, sh, state_settings(runs[groups[sh][0]]), targets, meta)
+                inflight[fut] = item
+
+            def failed(item, rec):
+                nonlocal n_failed
+                hs = [item[1]] if item[0] == "s" else [h for h in groups[item[1][0]] if h in todo]
+                for h in hs:
+                    if not rec.get("recorded"):
+                        write_error(out, h, state_hash(runs[h]), runs[h], "stretch" if item[0] == "s" else "compress",
+                                    rec, meta)
+                n_failed += len(hs)
+                prog.note(f"failed ({'stretch' if item[0] == 's' else 'compression'}): {', '.join(hs)}: {rec['error']}")
+
+            try:
+                while ready or to_compress or inflight:
+                    while len(inflight) < capacity() and (ready or to_compress):
+                        submit(("s", take(ready, stretch_cost.get)) if ready else
+                               ("c", take(to_compress, lambda c: group_cost[c[0]])))
+                    prog.update(n_done, n_failed, len(inflight), cost_done, cost_left)
+                    finished, _ = cf.wait(list(inflight), timeout=min(every, 5.0), return_when=cf.FIRST_COMPLETED)
+                    broken = False
+                    for fut in finished:
+                        item = inflight.pop(fut)
+                        try:
+                            rec = fut.result()
+                        except cf.process.BrokenProcessPool:
+                            broken = True
+                            crashes[item] += 1
+                            if crashes[item] >= 2:
+                                failed(item, {"error": "a worker process died twice while this task ran"})
+                            else:
+                                (ready if item[0] == "s" else to_compress).append(item[1])
+                            continue
+                        except Exception as exc:  # the executor's own failure (dask KilledWorker, pickling)
+                            rec = _error_record(exc)
+                        cost = stretch_cost[item[1]] if item[0] == "s" else comp_cost[item[1][0]]
+                        cost_done, cost_left = cost_done + cost, max(0.0, cost_left - cost)
+                        if not rec.get("ok"):
+                            failed(item, rec)
+                            if item[0] == "c":  # its stretches will not run
+                                cost_left = max(0.0, cost_left - group_cost[item[1][0]] + cost)
+                        elif item[0] == "s":
+                            n_done += 1
+                        else:
+                            sh = item[1][0]
+                            state_files[sh] = ready_states(out, sh)
+                            ready.extend(h for h in groups[sh] if h in todo)
+                    if broken:  # every task still in the dead pool fails too: requeue them on a new pool
+                        for fut, item in list(inflight.items()):
+                            (ready if item[0] == "s" else to_compress).append(item[1])
+                        inflight.clear()
+                        pool.pop()[2]()
+            finally:
+                prog.update(n_done, n_failed, len(inflight), cost_done, cost_left, force=True)
+                prog.close()
+                if pool:
+                    pool[0][2]()
+    return {"grid": grid.name, "out": out, "runs": len(runs), "done": n_done, "failed": n_failed,
+            "skipped_failed": len(failed0 - todo), "wall_s": time.time() - t0}

@@ -1,0 +1,249 @@
+"""Issue 9: grid expansion and hashing, resumable sweeps (kill -9), the dask executor, bootstrap fits."""
+
+import io
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from granular_fw.sweep.collect import VOLATILE, collect_rows
+from granular_fw.sweep.fits import coefficient_c, fit_c, fit_eq25, fit_eq31, power_law
+from granular_fw.sweep.grid import GridError, _digest, expand, load_grid, run_hash, state_hash
+from granular_fw.sweep.runner import run_sweep
+
+# 12 runs of N = 32 (~0.5 s each once compiled), 3 compressions (one per seed) serving both phi_init,
+# and one run refused before its first step (v_b above c_s,eff without allow_dynamic): a recorded failure
+TINY = """
+n = 32
+window = 1000
+seeds = [1, 2, 3]
+[sweep]
+checkpoint_every = 5000
+[[block]]
+phi_init = [0.25, 0.3]
+[[block.zip]]
+boundary_speed = [1.0, 2.0]
+relax_steps = [0, 1000]
+[[block]]
+phi_init = 0.25
+boundary_speed = 50.0
+relax_steps = 0
+seeds = [1]
+"""
+
+
+# --- grids ---
+
+def test_unknown_key_is_named_with_the_allowed_keys():
+    with pytest.raises(GridError, match=r"unknown key 'phi_inti'.*allowed keys:.*phi_init"):
+        expand({"phi_inti": [0.1, 0.2], "seeds": [1]})
+    with pytest.raises(GridError, match=r"\[\[zip\]\] #1: unknown key 'v_b'"):
+        expand({"seeds": [1], "zip": [{"v_b": [1.0], "phi_init": [0.1]}]})
+    with pytest.raises(GridError, match="seeds = "):
+        expand({"seed": 3, "seeds": [1]})
+    with pytest.raises(GridError, match="no seeds"):
+        expand({"phi_init": 0.1})
+    with pytest.raises(GridError, match="equal lengths"):
+        expand({"seeds": [1], "zip": [{"phi_init": [0.1, 0.2], "boundary_speed": [1.0]}]})
+    with pytest.raises(GridError, match="phi_init"):  # the config's own validation, before any run
+        expand({"seeds": [1], "phi_init": [0.1, 0.9]})
+
+
+def test_product_zip_blocks_and_quick():
+    runs = expand({"n": 64, "phi_init": [0.1, 0.2], "seeds": [1, 2],
+                   "zip": [{"boundary_speed": [0.1, 1.0, 2.0], "window": [1000, 200, 100]}]})
+    assert len(runs) == 2 * 3 * 2
+    combos = {(r["phi_init"], r["boundary_speed"], r["window"], r["seed"]) for r in runs}
+    assert len(combos) == 12 and all(r["n"] == 64 for r in runs)
+    assert {(v, w) for _, v, w, _ in combos} == {(0.1, 1000), (1.0, 200), (2.0, 100)}
+    # blocks: the union of sub-grids that inherit and override the top-level keys; duplicates once
+    grid = {"n": 64, "seeds": [1, 2, 3], "radius": "0.1um",
+            "block": [{"phi_init": [0.1, 0.2]}, {"phi_init": 0.1, "n": 128, "seeds": [1]}, {"phi_init": 0.1}],
+            "quick": {"seeds": [1], "n": 32}}
+    runs = expand(grid)
+    assert len(runs) == 3 * 2 + 1
+    assert sum(r["n"] == 128 for r in runs) == 1 and all(r["radius"] == 1e-7 for r in runs)
+    quick = expand(grid, quick=True)
+    assert sorted((r["n"], r["phi_init"], r["seed"]) for r in quick) == [(32, 0.1, 1), (32, 0.2, 1)]
+    assert expand({"seeds": [1], "critical_rolling_displacement": ["8A", "3.2nm"]})[1][
+        "critical_rolling_displacement"] == pytest.approx(3.2e-9, rel=1e-15)
+
+
+def test_hash_stability():
+    assert _digest({"b": 0.1, "a": 1}) == _digest({"a": 1, "b": 0.1}) == "8c5bd7a895436512"
+    a = expand({"seeds": [1], "n": 64, "radius": 1e-7, "phi_init": 0.2})[0]
+    b = expand({"phi_init": 0.2, "radius": "100nm", "n": 64, "seeds": 1})[0]
+    assert run_hash(a) == run_hash(b)
+    code = ("from granular_fw.sweep.grid import expand, run_hash; "
+            "print(run_hash(expand({'seeds': [1], 'n': 64, 'radius': 1e-7, 'phi_init': 0.2})[0]))")
+    other = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert other.stdout.strip() == run_hash(a)
+    runs = expand({"seeds": [1, 2], "n": 64, "phi_init": [0.2, 0.3], "boundary_speed": [1.0, 2.0],
+                   "damping_coefficient": [0.01, 0.1]})
+    assert len({run_hash(r) for r in runs}) == 16
+    # one compressed state per (seed, physics, compression): phi_init and v_b share it
+    assert len({state_hash(r) for r in runs}) == 4
+
+
+def test_load_grid_names_the_file(tmp_path):
+    p = tmp_path / "g.toml"
+    p.write_text("seeds = [1]\nphi_init = [0.1]\ngamma = 0.05\n")
+    with pytest.raises(GridError, match=r"g\.toml.*unknown key 'gamma'"):
+        load_grid(p)
+    assert len(load_grid("quick").runs) > 0  # the committed grids expand
+
+
+def test_committed_grids_expand():
+    from granular_fw.sweep.grid import grids_dir
+
+    names = sorted(f[:-5] for f in os.listdir(grids_dir()) if f.endswith(".toml"))
+    assert {"quick", "fig4_n", "fig4_vb", "fig4_kn", "fig5_phi", "fig6_r0", "fig7_gamma", "fig8_xi",
+            "fig11_silicate"} <= set(names)
+    for name in names:
+        g = load_grid(name)
+        assert len({r["seed"] for r in g.runs}) >= (2 if name == "quick" else 5), name
+        if name != "quick":
+            assert len(load_grid(name, quick=True).runs) < len(g.runs)
+
+
+# --- fits on synthetic tables (known exponents) ---
+
+def _synthetic(exp_phi=1.8, exp_r=-1.0, exp_g=1.0, radii=(1e-7,), gammas=(0.1,), seeds=range(1, 11), sigma=0.05):
+    rng = np.random.default_rng(7)
+    rows = []
+    for s in seeds:
+        shape = rng.normal(0, sigma)  # a seed's aggregate: one offset shared by all its runs
+        for phi in (0.02, 0.05, 0.1, 0.2, 0.3, 0.5):
+            for r0 in radii:
+                for g in gammas:
+                    p = 6e5 * phi**exp_phi * (r0 / 1e-7) ** exp_r * (g / 0.1) ** exp_g
+                    rows.append({"seed": s, "status": "ok", "material": "ice", "phi_init": phi, "radius": r0,
+                                 "surface_energy": g,
+                                 "tensile_strength_coarse_Pa": p * math.exp(shape + rng.normal(0, sigma))})
+    return rows
+
+
+@pytest.mark.parametrize("exponent", [1.8, 2.5])
+def test_fit_eq25_recovers_a_known_exponent(exponent):
+    f = fit_eq25(_synthetic(exponent), n_boot=300)
+    assert abs(f["exp_phi_init"].value - exponent) < 0.03
+    assert f["exp_phi_init"].contains(exponent) and f["exp_phi_init"].std < 0.03
+    assert f["P0"].value == pytest.approx(6e5, rel=0.1)
+    assert f["exp_phi_init"].n_seeds == 10 and f["exp_phi_init"].n_boot == 300
+    assert fit_eq25(_synthetic(exponent), n_boot=300) == f  # fixed generator: reproducible intervals
+
+
+def test_fit_eq31_exponents_of_r0_and_gamma():
+    rows = _synthetic(radii=(1e-7, 3e-7, 9e-7), gammas=(0.1, 0.05, 0.025), seeds=range(1, 6))
+    f = fit_eq31(rows, n_boot=200)
+    assert abs(f["exp_radius"].value + 1.0) < 0.03 and abs(f["exp_surface_energy"].value - 1.0) < 0.03
+    assert abs(f["exp_phi_init"].value - 1.8) < 0.03
+    only_r = [r for r in rows if r["surface_energy"] == 0.1 and r["phi_init"] == 0.1]
+    assert power_law(only_r)["exp_radius"] == pytest.approx(-1.0, abs=0.06)
+
+
+def test_fit_c_of_eq33():
+    from granular_fw.materials import material
+    from granular_fw.physics import tensile_strength_eq33
+
+    rng = np.random.default_rng(3)
+    rows = [{"seed": s, "status": "ok", "material": "ice", "phi_init": phi, "radius": 1e-7, "surface_energy": None,
+             "tensile_strength_coarse_Pa": float(tensile_strength_eq33(material("ice"), phi, 0.15)) * rng.lognormal(0, 0.05)}
+            for s in range(1, 9) for phi in (0.05, 0.1, 0.2)]
+    c = fit_c(rows, n_boot=300)
+    assert abs(c.value - 0.15) < 0.005 and c.contains(0.15)
+    rows[0]["eq33_prediction_Pa"] = float(tensile_strength_eq33(material("ice"), rows[0]["phi_init"]))
+    assert coefficient_c(rows)["C"] == pytest.approx(c.value, rel=1e-12)  # the run's own Eq. 33 agrees
+
+
+def test_fit_report_groups_and_effects():
+    from granular_fw.sweep.fits import report
+
+    rows = _synthetic(radii=(1e-7, 3e-7), seeds=range(1, 4))
+    for r in rows:
+        r["n"] = 1024 if r["seed"] != 3 else 4096  # an "other setting" that varies: reported as an effect
+    text = report(rows, keys=("tensile_strength_coarse_Pa",), n_boot=50)
+    assert "Eq. 25 at r0 = 0.1 um" in text and "Eq. 25 at r0 = 0.3 um" in text
+    assert "exponent of radius = -1.0" in text and "effect of n on C" in text
+
+
+# --- sweeps: kill -9 and rerun, dask against the pool (bitwise: each run is single-threaded) ---
+
+def _table(out):
+    rows = collect_rows(str(out))
+    assert [r["status"] for r in rows].count("ok") == 12, [r.get("error") for r in rows]
+    return [{k: v for k, v in r.items() if k not in VOLATILE} for r in rows]
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    d = tmp_path_factory.mktemp("sweep")
+    grid = d / "tiny.toml"
+    grid.write_text(TINY)
+    t0 = time.perf_counter()
+    res = run_sweep(load_grid(grid), d / "pool", workers=2, stream=io.StringIO())
+    assert res["runs"] == 13 and res["done"] == 12 and res["failed"] == 1, res
+    return grid, _table(d / "pool"), time.perf_counter() - t0
+
+
+@pytest.mark.slow
+def test_sweep_table_failure_and_rerun(tiny):
+    """The table has every run; the refused run is recorded (with its traceback) and did not stop the
+    sweep; one compression per seed served both phi_init; a rerun finds nothing left to do."""
+    grid, ref, _ = tiny
+    out = os.path.join(os.path.dirname(grid), "pool")
+    assert len(ref) == 13 and len({r["hash"] for r in ref}) == 13
+    ok = [r for r in ref if r["status"] == "ok"]
+    assert all(math.isfinite(r["tensile_strength_Pa"]) and r["steps"] > 0 and r["version"] for r in ok)
+    bad = [r for r in ref if r["status"] == "failed"]
+    assert len(bad) == 1 and bad[0]["boundary_speed"] == 50.0 and "stretch: " in bad[0]["error"]
+    err = json.loads(open(os.path.join(out, "runs", bad[0]["hash"] + ".error.json")).read())
+    assert "Traceback" in err["traceback"] and err["settings"]["boundary_speed"] == 50.0
+    assert len(os.listdir(os.path.join(out, "states"))) == 3
+    t0 = time.perf_counter()
+    res = run_sweep(load_grid(grid), out, workers=2, retry_failed=False, stream=io.StringIO())
+    assert res["done"] == 12 and res["skipped_failed"] == 1 and time.perf_counter() - t0 < 10
+
+
+@pytest.mark.slow
+def test_kill9_then_rerun_gives_the_same_table(tiny, tmp_path):
+    psutil = pytest.importorskip("psutil")
+    grid, ref, _ = tiny
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "granular_fw.cli", "sweep", str(grid), "--out", str(out), "--no-collect"]
+    proc = subprocess.Popen(cmd + ["--workers", "1"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    runs = out / "runs"
+    t0 = time.time()
+    children = []
+    while time.time() - t0 < 900:  # ~15 s on idle cores; generous for shared ones
+        try:
+            children = psutil.Process(proc.pid).children(recursive=True) or children
+        except psutil.NoSuchProcess:
+            pass
+        if runs.is_dir() and any(f.endswith(".json") and not f.startswith(".") for f in os.listdir(runs)):
+            break
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    n_done = len([f for f in os.listdir(runs) if f.endswith(".json") and not f.startswith(".")])
+    assert 0 < n_done < 13, n_done
+    # the workers die with the sweep: no orphan writes behind the rerun
+    gone, alive = psutil.wait_procs(children, timeout=10)
+    assert not alive
+    subprocess.run(cmd + ["--workers", "1"], capture_output=True, timeout=1200)
+    assert _table(out) == ref
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_gives_the_same_table(tiny, tmp_path):
+    pytest.importorskip("distributed")
+    grid, ref, _ = tiny
+    res = run_sweep(load_grid(grid), tmp_path / "dask", workers=2, dask="local", stream=io.StringIO())
+    assert res["done"] == 12 and res["failed"] == 1
+    assert _table(tmp_path / "dask") == ref
