@@ -20,7 +20,7 @@ import tempfile
 import numba
 import numpy as np
 
-from . import registry
+from . import checks, registry
 from .boundary.base import Boundary
 from .contact.base import ContactModel
 from .engine import builder
@@ -114,6 +114,9 @@ class Simulation:
         self.inc_start = np.zeros(n + 1, dtype=np.int64)
         self.inc = np.zeros(0, dtype=np.int64)
         self._wrap_initial()
+        # refuse inputs the model cannot integrate (coincident or deeply overlapping monomers, dt or k_n
+        # past their stability bounds) and warn where the physics leaves its validity (docs/hard_cases.md)
+        checks.check_scene(self.x, self.v, self.model, self.dt, self.box_lengths, self.box[6:9])
         self._seed = None if contacts is None else np.asarray(contacts, dtype=np.int64).reshape(-1, 2)
         if self._seed is not None and (self._seed.min(initial=0) < 0 or self._seed.max(initial=0) >= n):
             raise ValueError(f"contacts must index particles 0..{n - 1}")

@@ -2,7 +2,11 @@
 
 Every strategy takes the monomer ``radius`` [m] and a ``speed`` scale [m/s], so it serves any contact
 model. Geometry comes from a NumPy generator seeded by a drawn integer (fast, reproducible, and
-hypothesis still shrinks the size, the seed and the kinematic scales)::
+hypothesis still shrinks the size, the seed and the kinematic scales). The strategies at the extremes
+(``extreme_materials``, ``impacts``, ``damping_fractions``, ``rotating_clusters``,
+``overlapping_starts``; used by ``tests/test_hard_cases.py``, listed in ``docs/hard_cases.md``) span the
+ranges of issue 12: r0 1e-8..1e-3 m, gamma 1e-3..1 J/m^2, E 1e8..1e11 Pa, impacts from 0.01 v_stick to
+100 m/s; the impact ones need a JKR-DT model (they use ``granular_fw.checks``)::
 
     from hypothesis import given
     from granular_fw.testing.strategies import clusters
@@ -19,7 +23,9 @@ import attrs
 import numpy as np
 from hypothesis import strategies as st
 
-__all__ = ["Cluster", "random_tree", "random_rotation", "clusters", "two_body_collisions", "separated_pairs"]
+__all__ = ["Cluster", "random_tree", "random_rotation", "clusters", "two_body_collisions", "separated_pairs",
+           "log_uniform", "extreme_materials", "impact_speeds", "impacts", "damping_fractions", "rotating_clusters",
+           "overlapping_starts", "OverlappingStart"]
 
 
 @attrs.frozen(eq=False)
@@ -145,3 +151,137 @@ def separated_pairs(draw, radius, min_distance, max_distance, speed=1.0):
     v = rng.normal(size=(2, 3)) * speed * vf
     w = rng.normal(size=(2, 3)) * speed * vf / radius
     return Cluster(x, v, w, np.zeros((0, 2), dtype=np.int64), seed)
+
+
+# ---------------------------------------------------------------------------------------- extremes
+def log_uniform(lo, hi):
+    """Floats spread uniformly in log between ``lo`` and ``hi`` (> 0)."""
+    lo, hi = float(lo), float(hi)
+    if not 0.0 < lo <= hi:
+        raise ValueError(f"log_uniform needs 0 < lo <= hi, got {lo!r}, {hi!r}")
+    return st.floats(np.log10(lo), np.log10(hi)).map(lambda e: float(min(max(10.0**e, lo), hi)))
+
+
+@st.composite
+def extreme_materials(draw, base="ice", radius=(1e-8, 1e-3), surface_energy=(1e-3, 1.0),
+                      youngs_modulus=(1e8, 1e11), valid_only=True, strain_limit=0.1):
+    """A :class:`~granular_fw.materials.Material` from preset ``base`` with r0, gamma and E drawn
+    log-uniformly over the given ranges (issue 12: r0 10 nm..1 mm, gamma 1e-3..1 J/m^2, E 1e8..1e11 Pa).
+    ``valid_only`` rejects draws whose JKR equilibrium overlap delta0 exceeds ``strain_limit`` R
+    (``granular_fw.checks.check_model_validity`` warns there; about 5 % of the default cube)."""
+    from hypothesis import assume
+
+    from ..materials import derived, material
+
+    m = material(base, radius=draw(log_uniform(*radius)), surface_energy=draw(log_uniform(*surface_energy)),
+                 youngs_modulus=draw(log_uniform(*youngs_modulus)))
+    if valid_only:
+        c = derived(m)
+        assume(c.delta0 <= strain_limit * c.reduced_radius)
+    return m
+
+
+def impact_speeds(model, min_factor=0.01, max_speed=100.0):
+    """Relative impact speeds [m/s] log-uniform from ``min_factor`` v_stick
+    (``granular_fw.checks.sticking_velocity``) to ``max_speed``."""
+    from ..checks import sticking_velocity
+
+    lo = min_factor * sticking_velocity(model)
+    return log_uniform(lo, max(lo, float(max_speed)))
+
+
+@st.composite
+def impacts(draw, model, min_factor=0.01, max_speed=100.0, max_impact=0.9, spin=0.0, gap_steps=3.0):
+    """A two-monomer impact for a JKR-DT ``model``: the relative speed from :func:`impact_speeds`, an
+    impact parameter b in [0, ``max_impact``] (in units of 2 r0) in a random direction normal to the
+    approach (x), random spins of rms ``spin`` [rad/s]. The centres start ``gap_steps`` steps of
+    approach apart (at least 1e-3 delta_c), so even 0.01 v_stick meets within a few steps. Returns
+    ``(cluster, speed, b)``."""
+    v = draw(impact_speeds(model, min_factor, max_speed))
+    b = draw(st.one_of(st.just(0.0), st.floats(0.0, max_impact)))
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    c = model.constants
+    r0 = c.r0
+    gap = max(gap_steps * v * model.default_dt(), 1e-3 * c.delta_c)
+    d = 2.0 * r0 + gap
+    phi = rng.uniform(0.0, 2.0 * np.pi)
+    e = np.array([0.0, np.cos(phi), np.sin(phi)])
+    off = b * 2.0 * r0
+    ax = np.sqrt(d * d - off * off)
+    x = np.array([[0.0, 0.0, 0.0], ax * np.array([1.0, 0.0, 0.0]) + off * e])
+    x -= x.mean(axis=0)
+    vel = np.array([[0.5 * v, 0.0, 0.0], [-0.5 * v, 0.0, 0.0]])
+    w = rng.normal(size=(2, 3)) * spin / np.sqrt(3.0)
+    return Cluster(x, vel, w, np.zeros((0, 2), dtype=np.int64), seed), v, b
+
+
+def damping_fractions(low=0.02, high=0.95):
+    """Fractions of the damping stability bound (``granular_fw.checks.damping_bound``): log-uniform in
+    [``low``, ``high``] for the stable side; pass ``low`` > 1 for the unstable side."""
+    return log_uniform(low, high)
+
+
+@st.composite
+def rotating_clusters(draw, radius, min_size=3, max_size=20, surface_speed=(0.01, 10.0), bond_distance=None):
+    """A tree cluster (seeded contacts at ``bond_distance``, default 2 r0) turning rigidly about its
+    centre of mass: v_i = Omega x (x_i - x_cm), omega_i = Omega, with |Omega| r_max = a surface speed
+    drawn log-uniformly from ``surface_speed`` [m/s] and a random axis."""
+    n = draw(st.integers(min_size, max_size))
+    seed = draw(st.integers(0, 2**32 - 1))
+    us = draw(log_uniform(*surface_speed))
+    rng = np.random.default_rng(seed)
+    x, bonds = random_tree(n, radius, rng, distance=bond_distance)
+    x -= x.mean(axis=0)
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    rmax = max(float(np.sqrt((x * x).sum(axis=1)).max()), radius)
+    omega = axis * us / rmax
+    v = np.cross(omega, x)
+    w = np.tile(omega, (n, 1))
+    return Cluster(x, v, w, bonds, seed)
+
+
+@attrs.frozen(eq=False)
+class OverlappingStart:
+    """Positions [m] with planted bad pairs (sorted (i, j), i < j) and, for a periodic scene, the box
+    edges [m] (None: open)."""
+
+    positions: np.ndarray
+    bad_pairs: tuple
+    box_lengths: tuple | None = None
+
+
+@st.composite
+def overlapping_starts(draw, radius, min_size=2, max_size=30, min_overlap=0.1, max_overlap=2.0,
+                       max_bad=3, periodic=None):
+    """Monomers on a loose grid (site spacing 8 r0) with 1..``max_bad`` planted pairs that
+    coincide or overlap by ``min_overlap``..``max_overlap`` r0 (2 r0 is coincident), along a random
+    direction. ``periodic`` (None: draw) puts the scene in a periodic box whose faces the planted pairs
+    may straddle (minimum image)."""
+    n = draw(st.integers(max(min_size, 2), max_size))
+    nbad = draw(st.integers(1, max(1, min(max_bad, n // 2))))
+    seed = draw(st.integers(0, 2**32 - 1))
+    per = draw(st.booleans()) if periodic is None else bool(periodic)
+    coincide = draw(st.booleans())
+    rng = np.random.default_rng(seed)
+    spacing = 8.0 * radius  # a planted partner sits within 2 r0 of its site: any other pair stays >= 3.6 r0 apart
+    m = int(np.ceil(n ** (1.0 / 3.0)))
+    sites = np.array([(i, j, k) for i in range(m) for j in range(m) for k in range(m)], dtype=float)[:n] * spacing
+    x = sites + rng.uniform(-0.2, 0.2, size=sites.shape) * radius
+    order = rng.permutation(n)
+    bad = []
+    for q in range(nbad):
+        i, j = int(order[2 * q]), int(order[2 * q + 1])
+        u = rng.normal(size=3)
+        u /= np.linalg.norm(u)
+        ov = 2.0 if (coincide and q == 0) else float(rng.uniform(min_overlap, max_overlap))
+        x[j] = x[i] + (2.0 - ov) * radius * u
+        bad.append((min(i, j), max(i, j)))
+    box = None
+    if per:
+        L = m * spacing
+        box = (L, L, L)
+        x -= 0.5 * L - 0.5 * spacing + rng.uniform(0.0, spacing, size=3)  # shift: some pairs straddle a face
+        x -= L * np.floor(x / L + 0.5)
+    return OverlappingStart(x, tuple(sorted(bad)), box)
