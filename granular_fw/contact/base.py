@@ -96,6 +96,11 @@ class ContactModel(abc.ABC):
     def build_energy_kernel(self, effects: frozenset):
         """An ``@njit`` stored-energy kernel for the same effects."""
 
+    def null_effects(self) -> frozenset:
+        """Effects that contribute nothing with this model's values; a scene that does not name its
+        effects leaves them out (override it; the default: none)."""
+        return frozenset()
+
     def check_effects(self, effects) -> frozenset:
         effects = frozenset(self.effects if effects is None else effects)
         unknown = effects - set(self.effects)

@@ -93,6 +93,11 @@ class Part:
         return cls.names.get(role, f"{cls.slot}_{role}")
 
     @classmethod
+    def is_null(cls, model) -> bool:
+        """True when the part contributes nothing with these values (the scene then leaves it out)."""
+        return False
+
+    @classmethod
     def param_values(cls, model) -> dict:
         """name -> float of the runtime parameters its roles read from ``p``."""
         return {}
@@ -351,6 +356,10 @@ class ComposedContactModel(ContactModel):
                     raise ValueError(f"parameter {key!r} of {part.__name__} clashes with another part's")
                 values[key] = value
         return values
+
+    def null_effects(self) -> frozenset:
+        """Effects whose part contributes nothing with this law's values (e.g. damping at k_n = 0)."""
+        return frozenset(p.effect for s, p in self.parts().items() if s != "normal" and p.is_null(self))
 
     def build_pair_kernel(self, effects, ledger=True):
         from .assemble import build_pair

@@ -36,6 +36,10 @@ class Eq5Damping(DampingPart):
         c = model.constants
         return dict(damping=model.damping_coefficient * c.mass / c.collision_time)
 
+    @classmethod
+    def is_null(cls, model):
+        return model.damping_coefficient == 0.0
+
 
 @njit
 def viscous_dissipation(p, rate, rate_old, made, dt):
