@@ -501,6 +501,8 @@ def run_compress(cfg: TensileConfig, targets, out="compress.h5", log_stream=None
     _write_observables(writer, vs, led)
     writer.flush()
     r = vs.as_arrays()
+    if len(r.get("pressure", [])) == 0:  # shorter than one stress window: nothing to plot
+        return {"records": r, "plot": None, "wall_time_s": wall, "steps": sim.step, "states": states}
     mat = cfg.model().material
     fig, ax = plt.subplots(figsize=(5.5, 4))
     ok = r["pressure"] > 0
