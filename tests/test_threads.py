@@ -16,3 +16,32 @@ def test_thread_count_independent(threads):
     assert np.array_equal(state(ref), state(serial))
 
 
+
+
+@pytest.mark.parametrize("which", ["compressing", "moving"])
+def test_thread_count_independent_under_moving_boundaries(which):
+    """Issue 13: the same under a compressing and a moving periodic box (remaps, boundary work)."""
+    import granular_fw as gf
+    from granular_fw.aggregates import generate_bcca
+    from granular_fw.observe.ledger import EnergyLedger
+
+    r0 = 1e-7
+    agg = generate_bcca(256, r0, seed=2)
+    x = np.asarray(agg.positions)
+    from granular_fw.protocol.scene import first_contact_edge
+
+    edge = first_contact_edge(x, 2.1 * r0, float(np.ptp(x, axis=0).max()) + 8 * r0)
+    rng = np.random.default_rng(1)
+    v = rng.normal(0, 0.5, x.shape)
+
+    def run(**kw):
+        box = (gf.CompressingPeriodic((edge,) * 3, strain_rate=-3e6) if which == "compressing"
+               else gf.MovingPeriodic((edge,) * 3, boundary_speed=0.5))
+        sim = gf.Simulation(x, velocities=v, boundary=box, contacts=agg.contacts,
+                            observers=[EnergyLedger(every=100)], **kw)
+        return sim.run(600)
+
+    a, b, s = run(parallel=True, threads=1), run(parallel=True, threads=2), run(parallel=False)
+    for name in ("x", "v", "w", "box", "work"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+        assert np.array_equal(getattr(a, name), getattr(s, name)), name

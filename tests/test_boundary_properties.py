@@ -1,0 +1,85 @@
+"""Issue 13: invariants under periodic, compressing and moving boundaries, as hypothesis properties on
+small scenes: momentum conservation in a periodic box, Galilean invariance of the forces, the
+CompressingPeriodic remap, and bitwise restart under compressing and moving boundaries."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+import granular_fw as gf
+
+R0 = 1e-7
+L = 12 * R0
+
+
+def _ring(rng, n=6):
+    """A closed ring of n monomers plus a free one, with random velocities and spins."""
+    ang = 2 * np.pi * np.arange(n) / n
+    rad = 2 * R0 / (2 * np.sin(np.pi / n))
+    x = np.c_[rad * np.cos(ang), rad * np.sin(ang), np.zeros(n)]
+    x = np.vstack([x, [[0.0, 0.0, 4.5 * R0]]])
+    v = rng.normal(0, 0.3, x.shape)
+    w = rng.normal(0, 3e6, x.shape)
+    return x, v, w, [(i, (i + 1) % n) for i in range(n)]
+
+
+@settings(max_examples=5, deadline=None)
+@given(seed=st.integers(0, 10_000))
+def test_momentum_conserved_in_a_periodic_box(seed):
+    rng = np.random.default_rng(seed)
+    x, v, w, c = _ring(rng)
+    v -= v.mean(axis=0) - rng.normal(0, 0.2, 3)  # some net drift, crossing the faces
+    sim = gf.Simulation(x, velocities=v, spins=w, boundary=gf.Periodic((L, L, L)), contacts=c)
+    p0 = sim.linear_momentum()
+    sim.run(3000)
+    scale = sim.model.mass * np.abs(v).max() * len(x)
+    assert np.allclose(sim.linear_momentum(), p0, rtol=0, atol=1e-12 * scale)
+
+
+@settings(max_examples=5, deadline=None)
+@given(seed=st.integers(0, 10_000), boost=st.tuples(*[st.floats(-3, 3)] * 3))
+def test_forces_are_galilean_invariant(seed, boost):
+    """A uniform velocity added to every monomer leaves every relative motion, so every force, the same
+    (to round-off: positions differ by V t)."""
+    rng = np.random.default_rng(seed)
+    x, v, w, c = _ring(rng)
+    a = gf.Simulation(x, velocities=v, spins=w, boundary=gf.Periodic((L, L, L)), contacts=c)
+    b = gf.Simulation(x, velocities=v + np.asarray(boost), spins=w, boundary=gf.Periodic((L, L, L)), contacts=c)
+    a.run(400)
+    b.run(400)
+    fs = np.abs(a.f).max()
+    assert np.allclose(a.f, b.f, rtol=0, atol=1e-6 * fs)
+    assert np.allclose(a.w, b.w, rtol=1e-6, atol=1e-6 * np.abs(w).max())
+
+
+def test_compressing_box_remap():
+    """A monomer wrapping across a face of a box compressing at rate s (dL/dt = s L) comes back with its
+    velocity remapped by the image velocity s L (K13b), so its velocity relative to the moving face is kept."""
+    s = -1e7  # 1/s
+    box = gf.CompressingPeriodic((L, L, L), strain_rate=s)
+    x = np.array([[0.5 * L - 1e-12, 0.0, 0.0]])
+    sim = gf.Simulation(x, velocities=[[2.0, 0.0, 0.0]], boundary=box)
+    sim.run(1)
+    assert sim.x[0, 0] < 0  # it wrapped
+    edge = sim.box_lengths[0]
+    assert sim.v[0, 0] == pytest.approx(2.0 - s * edge, rel=1e-3)
+
+
+@pytest.mark.parametrize("which", ["compressing", "moving"])
+def test_restart_is_bitwise_under_moving_boundaries(which, tmp_path):
+    rng = np.random.default_rng(3)
+    x, v, w, c = _ring(rng)
+    box = (gf.CompressingPeriodic((L, L, L), strain_rate=-2e6) if which == "compressing"
+           else gf.MovingPeriodic((L, L, L), boundary_speed=0.5))
+
+    def make():
+        return gf.Simulation(x, velocities=v, spins=w, boundary=box, contacts=c)
+
+    ref = make().run(2000)
+    cut = make().run(700)
+    cut.checkpoint(tmp_path / "c.h5")
+    res = make()
+    res.restore(tmp_path / "c.h5")
+    res.run(1300)
+    for name in ("x", "v", "w", "box"):
+        assert np.array_equal(getattr(ref, name), getattr(res, name)), name
