@@ -134,7 +134,7 @@ def _cmd_compress(args):
 def register(sub):
     sp = sub.add_parser("tensile", help="BCCA -> compression -> stretching: the tensile strength (main job)")
     _add_options(sp)
-    sp.add_argument("--out", default="tensile.h5", help="H5MD output path")
+    sp.add_argument("--out", default="tensile.h5md", help="H5MD output path (.h5md: MDAnalysis recognises it alone)")
     sp.add_argument("--checkpoint-every", type=int, default=None, help="checkpoint interval [steps]")
     sp.add_argument("--fresh", action="store_true", help="ignore an existing checkpoint")
     sp.add_argument("--json", help="also write the results as JSON")
@@ -142,6 +142,6 @@ def register(sub):
     sp = sub.add_parser("compress", help="static compression only: P(phi) with Eq. 9")
     _add_options(sp)
     sp.add_argument("--targets", type=float, nargs="*", help="filling factors to reach (default phi_init)")
-    sp.add_argument("--out", default="compress.h5")
+    sp.add_argument("--out", default="compress.h5md")
     sp.add_argument("--states", help="directory for the full state at each target (for tensile --initial-state)")
     sp.set_defaults(func=_cmd_compress)

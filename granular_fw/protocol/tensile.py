@@ -200,7 +200,7 @@ def read_state_info(path: str, cfg: TensileConfig | None = None) -> dict:
     return extra
 
 
-def run_tensile(cfg: TensileConfig, out: str = "tensile.h5", checkpoint_every: int | None = None,
+def run_tensile(cfg: TensileConfig, out: str = "tensile.h5md", checkpoint_every: int | None = None,
                 resume: bool = True, log_stream=None, plots: bool = True, max_steps: int | None = None) -> dict:
     """Run (or resume) the pipeline; returns the results dictionary (also written to ``out``)."""
     out = os.fspath(out)
