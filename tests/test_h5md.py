@@ -156,3 +156,15 @@ def test_stages_results_contacts_survive_a_checkpoint(tmp_path):
         for name in ("connectivity/contacts/value", "parameters/stages/start_step", "observables/stage/value",
                      "parameters/results/p_max_Pa", "particles/all/position/value"):
             assert np.array_equal(a[name][()], b[name][()]), name
+
+
+def test_mdanalysis_opens_the_file_alone(tmp_path):
+    """Issue 13: `mda.Universe("run.h5md")` with no topology and no format argument."""
+    mda = pytest.importorskip("MDAnalysis")
+    path = tmp_path / "run.h5md"
+    L = 60 * MODEL.radius
+    sim = _scene(path, boundary=gf.Periodic((L, L, L)))
+    u = mda.Universe(str(path))
+    assert len(u.atoms) == sim.n and len(u.trajectory) == 4
+    u.trajectory[-1]
+    np.testing.assert_allclose(u.atoms.positions, sim.x * 1e10, rtol=1e-5, atol=1e-3)

@@ -251,6 +251,9 @@ class H5MDWriter(Observer):
 
             c.attrs["version"] = __version__
             part = h.create_group("particles/all")
+            # MDAnalysis's topology-free parser looks only at particles/trajectory: a hard link to the
+            # same group lets `mda.Universe("tensile.h5md")` open the file with no other argument
+            h["particles/trajectory"] = part
             st, tm = fr["step"], fr["time"]
             _series(part, "position", st, tm, np.stack(fr["position"]), "nm")
             _series(part, "velocity", st, tm, np.stack(fr["velocity"]), "nm ps-1")
