@@ -118,3 +118,30 @@ def test_truncated_and_tampered_checkpoints_are_refused(tmp_path):
     other = gf.Simulation([[0, 0, 0], [2e-7, 0, 0]], contacts=[(0, 1)])
     with pytest.raises(ValueError, match="particles"):
         other.restore(path)
+
+
+def test_raise_paths_the_issue_lists(tmp_path):
+    """Issue 13: contact indices out of range, steps < 0, every < 1, a non-periodic box for Compress or
+    Stretch, a checkpoint of another version: each refused with the parameter named."""
+    from granular_fw.observe.ledger import EnergyLedger
+    from granular_fw.protocol.stages import Compress, Stretch
+
+    r0 = 1e-7
+    x = [[0, 0, 0], [2 * r0, 0, 0]]
+    with pytest.raises(ValueError, match="contacts must index particles 0..1"):
+        gf.Simulation(x, contacts=[(0, 2)])
+    sim = gf.Simulation(x, contacts=[(0, 1)])
+    with pytest.raises(ValueError, match="steps must be >= 0"):
+        sim.run(-1)
+    with pytest.raises(ValueError, match="every must be an integer >= 1"):
+        EnergyLedger(every=0)
+    with pytest.raises(ValueError, match="Compress needs a fully periodic box"):
+        Compress(targets=0.1).start(sim, {})
+    with pytest.raises(ValueError, match="Stretch needs a fully periodic box"):
+        Stretch(boundary_speed=0.1).start(sim, {})
+    path = tmp_path / "c.h5"
+    sim.checkpoint(path)
+    with h5py.File(path, "r+") as h:
+        h.attrs["version"] = 999
+    with pytest.raises(ValueError, match="checkpoint version 999"):
+        gf.Simulation(x, contacts=[(0, 1)]).restore(path)
