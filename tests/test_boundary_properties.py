@@ -83,3 +83,22 @@ def test_restart_is_bitwise_under_moving_boundaries(which, tmp_path):
     res.run(1300)
     for name in ("x", "v", "w", "box"):
         assert np.array_equal(getattr(ref, name), getattr(res, name)), name
+
+
+@settings(max_examples=4, deadline=None)
+@given(seed=st.integers(0, 10_000), vb=st.floats(0.05, 2.0))
+def test_momentum_across_the_moving_faces(seed, vb):
+    """Moving x faces (T19 Eq. 12) remap only v_x of a wrapping monomer: the y and z momenta stay
+    conserved, and the x momentum changes only by 2 v_b m per wrap, signed by the face crossed."""
+    rng = np.random.default_rng(seed)
+    x, v, w, c = _ring(rng)
+    v[:, 0] += 20.0  # drift across the x faces: every monomer wraps within the run
+    sim = gf.Simulation(x, velocities=v, spins=w, boundary=gf.MovingPeriodic((L, L, L), boundary_speed=vb),
+                        contacts=c)
+    p0 = sim.linear_momentum()
+    scale = sim.model.mass * np.abs(v).max() * len(x)
+    sim.run(2000)
+    p = sim.linear_momentum()
+    assert np.allclose(p[1:], p0[1:], rtol=0, atol=1e-12 * scale)
+    jumps = (p[0] - p0[0]) / (2 * vb * sim.model.mass)
+    assert abs(jumps - round(jumps)) < 1e-6 and round(jumps) != 0
