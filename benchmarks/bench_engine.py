@@ -6,6 +6,8 @@
     PYTHONPATH=. .venv/bin/python benchmarks/bench_engine.py --quick             # smoke test (N = 1024, 4096)
     PYTHONPATH=. .venv/bin/python benchmarks/bench_engine.py --profile 16384     # where the time goes
     PYTHONPATH=. .venv/bin/python benchmarks/bench_engine.py --accuracy          # ledger closure vs dt
+    PYTHONPATH=. .venv/bin/python benchmarks/bench_engine.py --sizes 16384 --threads 1 --lower-bound  # vs the
+        # fixed-contact-list kernel of lower_bound_kernel.py, in the same run
 
 What one "step" is here (ours): velocity Verlet with all five effects (normal, damping, sliding, rolling,
 twisting), EnergyLedger and VirialStress attached (so the ledger and the virial are compiled in and
@@ -14,13 +16,17 @@ neighbour-list rebuilds when the skin is used up, and contacts made and broken (
 spins). Compile time is excluded: every configuration runs ``--warmup`` steps first, then ``--steps`` timed
 steps. ns per particle-step = wall / (N * steps).
 
-LAMMPS (``--lammps``): the same aggregate, velocities, spins, dt, skin and box stretch, run with
+LAMMPS (``--lammps``): the same aggregate, velocities, spins, dt, skin (the engine's default unless
+``--lammps-skin``) and box stretch, run with
 ``pair_style granular`` (see ``lammps_jkr.py``), serial and on 2 MPI ranks (``--ranks``), warm-up run
 then timed run; its "Loop time" is used.
 
 Aggregates: random tree growth with the periodic minimum image, then relaxed with the engine (damping
 0.1, seeded contacts), cached in ``benchmarks/.cache/`` (ignored by git through its own ``.gitignore``).
 Results go to ``benchmarks/results/<date>.json``.
+
+Nothing of the engine is copied here: the profile times the engine's own compiled loop bodies
+(``granular_fw.engine.builder.build_passes``) and rebuild, and the contact law's own sub-kernels.
 """
 
 from __future__ import annotations
@@ -33,8 +39,8 @@ import os
 import platform
 import subprocess
 import sys
+import functools
 import time
-import types
 
 import numba
 import numpy as np
@@ -46,68 +52,15 @@ CACHE_DIR = os.path.join(HERE, ".cache")
 RESULTS_DIR = os.path.join(HERE, "results")
 CACHE_VERSION = 3
 
-TARGETS = {"ns_1thread_N16384": 120.0, "ns_2threads_N16384": 65.0, "ratio_65536_vs_1024": 1.3}
-REFERENCE = {"lammps_serial_N16384": 430.0, "lammps_2ranks_N16384": 230.0,
-             "numba_lower_bound_1thread": 110.0, "numba_lower_bound_2threads": 55.0}
+# issue 11: ours / LAMMPS at N = 16384 (1 thread vs 1 rank, 2 threads vs 2 ranks), N = 1024 and
+# N = 65536 each within 1.2x of N = 16384 per particle-step, within 1.5x of the lower-bound kernel
+TARGETS = {"ours_over_lammps_N16384": 0.33, "flat_in_N_vs_16384": 1.2, "over_lower_bound": 1.5}
 
 BOUNDARY_SPEED = 0.05   # [m/s] each x face moves outward: dL/dt = 2 v_b (LAMMPS: fix deform x vel 2 v_b remap v)
 V_THERMAL = 0.5         # [m/s] std of each velocity component; spins with I w^2 = m v^2
 PULL_FRACTION = 0.02    # this fraction of the contacts is pulled apart ...
 V_PULL = 5.0            # [m/s] ... each monomer at this speed along the contact normal (breaks, then new contacts)
 OBS_EVERY = 500         # observer cadence [steps] in the timed runs
-
-
-# ------------------------------------------------------------------------------------------------
-# numba #9769 workaround
-#
-# granular_fw/engine/builder.py (advance) re-allocates part_d / part_v with np.zeros inside
-# ``if need:`` after a neighbour rebuild. Under @njit(parallel=True) numba 0.68 drops a re-assignment of
-# an np.zeros result made inside a branch (numba issue #9769, open): the arrays keep the size they had on
-# entry (1 row when the call primes an empty list), and the pair pass and the chunk reset then write
-# past their end (heap corruption: "corrupted size vs. prev_size" / abort at exit, garbage in the
-# ledger and the virial). Routing builder's np.zeros through a plain @njit helper keeps numba from
-# turning it into a parfor and restores the intended semantics; the values computed are identical.
-# ------------------------------------------------------------------------------------------------
-@njit
-def _zeros(shape, dtype=np.float64):
-    a = np.empty(shape, dtype)
-    a.fill(0)
-    return a
-
-
-WORKAROUND = {"applied": False, "reason": ""}
-
-
-def engine_has_9769_pattern() -> bool:
-    import inspect
-
-    from granular_fw.engine import builder
-
-    src = inspect.getsource(builder)
-    if "if need:" not in src:
-        return False
-    return "part_d = np.zeros((max(nch, 1), ND))" in src.split("if need:", 1)[1]
-
-
-def apply_workaround(enable: bool = True):
-    from granular_fw.engine import builder
-
-    if not enable:
-        WORKAROUND.update(applied=False, reason="disabled by --no-workaround")
-        return
-    if not engine_has_9769_pattern():
-        WORKAROUND.update(applied=False, reason="engine no longer re-allocates with np.zeros in a branch")
-        return
-    if isinstance(builder.np, types.ModuleType) and builder.np.__name__ == "np_9769_shim":
-        return
-    shim = types.ModuleType("np_9769_shim")
-    for k in dir(np):
-        if not k.startswith("__"):
-            setattr(shim, k, getattr(np, k))
-    shim.zeros = _zeros
-    builder.np = shim
-    WORKAROUND.update(applied=True, reason="numba #9769: np.zeros re-assigned in a branch under parallel=True "
-                                          "keeps the old shape; builder's np.zeros routed through @njit helper")
 
 
 # ------------------------------------------------------------------------------------------------
@@ -425,161 +378,91 @@ def locality(agg):
 
 
 # ------------------------------------------------------------------------------------------------
-# profile: the parts of one step, timed by calling compiled copies of the engine's loops
+# profile: the parts of one step, timed by calling the engine's own compiled loop bodies
 # ------------------------------------------------------------------------------------------------
-def _profile_kernels(pair, first_half, second_half, wrap, nd, virial, ledger, chunk):
-    from granular_fw.engine.neighbor import minimum_image
+def engine_passes(s, effects=None, ledger=None, virial=None):
+    """The engine's compiled loop bodies for scene ``s`` (``builder.build_passes`` with the kernels
+    ``Simulation._build`` uses; the same objects when nothing is overridden), optionally for other
+    effects or channels."""
+    from granular_fw import simulation
+    from granular_fw.engine import builder
 
-    VIRIAL = bool(virial)
-    LEDGER = bool(ledger)
-    ND = max(nd, 1)
-    CHUNK = chunk
+    fh, sh = s.integrator.build_kernels()
+    _, wr = s.boundary.build_kernels()
+    eff = s.effects if effects is None else s.model.check_effects(effects)
+    led = s.ledger_on if ledger is None else bool(ledger)
+    vir = s.virial_on if virial is None else bool(virial)
+    pair = simulation._pair_kernel(s.model, eff, led)
+    return builder.build_passes(pair, fh, sh, wr, len(s.model.dissipation_channels), vir, led,
+                                s.model.uses_relative_velocity)
+
+
+@functools.cache
+def _pair_driver(pair_chunk, nd):
+    """``reps`` pair passes of the engine's ``pair_chunk`` over all chunks, in a parallel region."""
+    from granular_fw.engine.builder import CHUNK
 
     @njit(parallel=True)
-    def pair_pass(reps, p, x, v, rot, box, pi, pj, touching, hist, fc, ti, tj, dt):
-        npair = pi.shape[0]
-        nch = (npair + CHUNK - 1) // CHUNK
-        part_d = np.empty((max(nch, 1), ND))
-        part_v = np.empty((max(nch, 1), 12))
-        part_d[:] = 0.0
-        part_v[:] = 0.0
+    def drive(reps, p, x, v, rot, box, pi, pj, touching, hist, fc, ti, tj, dt):
+        nch = (pi.shape[0] + CHUNK - 1) // CHUNK
+        part_d = np.zeros((max(nch, 1), nd))
+        part_v = np.zeros((max(nch, 1), 12))
         for r in range(reps):
             for c in prange(nch):
-                for k in range(c * CHUNK, min(npair, (c + 1) * CHUNK)):
-                    i = pi[k]
-                    j = pj[k]
-                    dx, m0 = minimum_image(x[i, 0] - x[j, 0], box[0], box[3])
-                    dy, m1 = minimum_image(x[i, 1] - x[j, 1], box[1], box[4])
-                    dz, m2 = minimum_image(x[i, 2] - x[j, 2], box[2], box[5])
-                    dvx = v[i, 0] - v[j, 0] - m0 * box[6]
-                    dvy = v[i, 1] - v[j, 1] - m1 * box[7]
-                    dvz = v[i, 2] - v[j, 2] - m2 * box[8]
-                    t = pair(p, k, touching[k], hist, dx, dy, dz, dvx, dvy, dvz,
-                             rot[i, 0], rot[i, 1], rot[i, 2], rot[j, 0], rot[j, 1], rot[j, 2],
-                             dt, fc, ti, tj, part_d, c)
-                    touching[k] = t
-                    if t != 0:
-                        if VIRIAL:
-                            part_v[c, 0] += dx * fc[k, 0]
-                            part_v[c, 1] += dx * fc[k, 1]
-                            part_v[c, 2] += dx * fc[k, 2]
-                            part_v[c, 3] += dy * fc[k, 0]
-                            part_v[c, 4] += dy * fc[k, 1]
-                            part_v[c, 5] += dy * fc[k, 2]
-                            part_v[c, 6] += dz * fc[k, 0]
-                            part_v[c, 7] += dz * fc[k, 1]
-                            part_v[c, 8] += dz * fc[k, 2]
-                        if LEDGER:
-                            part_v[c, 9] += m0 * fc[k, 0]
-                            part_v[c, 10] += m1 * fc[k, 1]
-                            part_v[c, 11] += m2 * fc[k, 2]
+                pair_chunk(c, False, p, x, v, rot, box, pi, pj, touching, hist, fc, ti, tj, dt, part_d, part_v)
         return part_d.sum() + part_v.sum()
 
-    @njit(parallel=True)
-    def geometry_pass(reps, x, box, pi, pj, out):
-        # the pair loop's memory traffic and minimum image only (no contact law)
-        npair = pi.shape[0]
-        nch = (npair + CHUNK - 1) // CHUNK
-        for r in range(reps):
-            for c in prange(nch):
-                for k in range(c * CHUNK, min(npair, (c + 1) * CHUNK)):
-                    i = pi[k]
-                    j = pj[k]
-                    dx, m0 = minimum_image(x[i, 0] - x[j, 0], box[0], box[3])
-                    dy, m1 = minimum_image(x[i, 1] - x[j, 1], box[1], box[4])
-                    dz, m2 = minimum_image(x[i, 2] - x[j, 2], box[2], box[5])
-                    out[k, 0] = dx
-                    out[k, 1] = dy
-                    out[k, 2] = dz
+    return drive
+
+
+@functools.cache
+def _particle_driver(chunk_fn):
+    """``reps`` passes of one of the engine's particle-pass bodies over all particles."""
+    from granular_fw.engine.builder import CHUNK
 
     @njit(parallel=True)
-    def gather_pass(reps, n, inc_start, inc, touching, fc, ti, tj, f, tau):
-        for r in range(reps):
-            for i in prange(n):
-                fx = 0.0
-                fy = 0.0
-                fz = 0.0
-                tx = 0.0
-                ty = 0.0
-                tz = 0.0
-                for e in range(inc_start[i], inc_start[i + 1]):
-                    code = inc[e]
-                    k = code >> 1
-                    if touching[k] != 0:
-                        if code & 1 == 0:
-                            fx += fc[k, 0]
-                            fy += fc[k, 1]
-                            fz += fc[k, 2]
-                            tx += ti[k, 0]
-                            ty += ti[k, 1]
-                            tz += ti[k, 2]
-                        else:
-                            fx -= fc[k, 0]
-                            fy -= fc[k, 1]
-                            fz -= fc[k, 2]
-                            tx += tj[k, 0]
-                            ty += tj[k, 1]
-                            tz += tj[k, 2]
-                f[i, 0] = fx
-                f[i, 1] = fy
-                f[i, 2] = fz
-                tau[i, 0] = tx
-                tau[i, 1] = ty
-                tau[i, 2] = tz
-
-    @njit(parallel=True)
-    def integrate_pass(reps, x, v, w, f, tau, rot, disp, inv_m, inv_I, dt, box):
-        n = x.shape[0]
-        npc = (n + CHUNK - 1) // CHUNK
+    def drive(reps, x, v, w, f, tau, rot, disp, inv_m, inv_I, dt, box, inc_start, inc, touching, fc, ti, tj):
+        npc = (x.shape[0] + CHUNK - 1) // CHUNK
         part_n = np.zeros((npc, 10))
         for r in range(reps):
             for c in prange(npc):
-                dk = 0.0
-                dmax = 0.0
-                for i in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
-                    first_half(i, x, v, w, f, tau, rot, disp, inv_m, inv_I, 0.0)
-                    dk += wrap(i, x, v, box)
-                    d2 = disp[i, 0] ** 2 + disp[i, 1] ** 2 + disp[i, 2] ** 2
-                    if d2 > dmax:
-                        dmax = d2
-                part_n[c, 0] = dk
-                part_n[c, 1] = dmax
-            for c in prange(npc):
-                k00 = 0.0
-                k01 = 0.0
-                for i in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
-                    second_half(i, v, w, f, tau, inv_m, inv_I, 0.0)
-                    k00 += v[i, 0] * v[i, 0]
-                    k01 += v[i, 0] * v[i, 1]
-                part_n[c, 2] = k00
-                part_n[c, 3] = k01
+                chunk_fn(c, x, v, w, f, tau, rot, disp, inv_m, inv_I, dt, box, inc_start, inc, touching, fc, ti, tj,
+                         part_n)
         return part_n.sum()
 
-    return pair_pass, geometry_pass, gather_pass, integrate_pass
+    return drive
 
 
-@njit
-def _root_iterations(inv_delta0, delta, x_prev):
-    """Newton iterations of jkr_dt.jkr_root from the stored root (same stopping rule)."""
-    X_BREAK = 6.0 ** (-1.0 / 3.0)
-    out = np.zeros(delta.shape[0], dtype=np.int64)
-    for q in range(delta.shape[0]):
-        t = delta[q] * inv_delta0
-        x = x_prev[q]
-        if x <= X_BREAK * 1.0001:
-            x = 1.0 + max(t, 0.0)
-        it = 0
-        for _ in range(100):
-            it += 1
-            x2 = x * x
-            g = 3.0 * x2 * x2 - 2.0 * x - t
-            gp = 12.0 * x2 * x - 2.0
-            step = g / gp
-            x -= step
-            if abs(step) <= 1e-15 * x:
-                break
-        out[q] = it
-    return out
+def time_pair_pass(s, passes, *, calls=15):
+    """Seconds per pair pass (fastest of ``calls``; fresh copies of the per-pair state for each)."""
+    drive = _pair_driver(passes.pair_chunk, max(len(s.model.dissipation_channels), 1))
+    args = lambda: (s._params, s.x, s.v, s.rot, s.box, s.pi, s.pj, s.touching.copy(), s.hist.copy(), s.fc.copy(),
+                    s.ti.copy(), s.tj.copy(), s.dt)
+    drive(1, *args())  # compile
+    best = math.inf
+    for _ in range(calls):
+        a = args()
+        t0 = _clock()
+        drive(1, *a)
+        best = min(best, _clock() - t0)
+    return best
+
+
+def time_particle_pass(s, chunk_fn, *, reps=20, calls=5):
+    """Seconds per pass of a particle-pass body over all particles (fastest of ``calls``)."""
+    drive = _particle_driver(chunk_fn)
+    m = s.model
+    args = lambda: (s.x.copy(), s.v.copy(), s.w.copy(), s.f.copy(), s.tau.copy(), s.rot.copy(), s.disp.copy(),
+                    1.0 / m.mass, 1.0 / m.moment_of_inertia, s.dt, s.box.copy(), s.inc_start, s.inc, s.touching,
+                    s.fc, s.ti, s.tj)
+    drive(1, *args())
+    best = math.inf
+    for _ in range(calls):
+        a = args()
+        t0 = _clock()
+        drive(reps, *a)
+        best = min(best, (_clock() - t0) / reps)
+    return best
 
 
 _CLOCK = [time.perf_counter]
@@ -604,82 +487,36 @@ def _timeit(fn, reps_outer=3):
     return best
 
 
-@njit
-def _jkr_root_early_exit(p, delta, x):
-    """jkr_dt.jkr_root with the stopping rule |step| <= 1e-8 x: Newton converges quadratically (error
-    after a step ~ 2 step^2), so that step already leaves ~1e-16; the engine's rule |step| <= 1e-15 x
-    needs one more iteration to confirm, and never stops where round-off keeps |step| above 1e-15 x."""
-    X_BREAK = 6.0 ** (-1.0 / 3.0)
-    t = delta * p.inv_delta0
-    if x <= X_BREAK * 1.0001:
-        x = 1.0 + max(t, 0.0)
-    for _ in range(100):
-        x2 = x * x
-        g = 3.0 * x2 * x2 - 2.0 * x - t
-        gp = 12.0 * x2 * x - 2.0
-        step = g / gp
-        x -= step
-        if abs(step) <= 1e-8 * x:
-            break
-    return max(x, X_BREAK)
-
-
-def _variant_models():
-    """What-if contact-law variants (subclasses: no engine file is touched)."""
-    import attrs
-
-    import granular_fw as gf
-
-    @attrs.frozen(kw_only=True)
-    class EarlyExitRoot(gf.JKRDominikTielens):
-        jkr_root = staticmethod(_jkr_root_early_exit)
-
-    return {"jkr_root stop at |step| <= 1e-8 x": EarlyExitRoot}
-
-
 def kernel_scan(s, *, log=print, rounds=30):
-    """Per-pair cost of the pair pass (1 thread, CPU time) for effect subsets, ledger/virial on and off,
-    and contact-law variants, at the state of Simulation ``s``. All variants are compiled first, then
-    timed in interleaved rounds (fresh copies of the state for every call); the minimum per variant is
-    kept, so load from other jobs on the machine affects every variant alike."""
-    from granular_fw.boundary.periodic import wrap
-    from granular_fw.engine import builder
-    from granular_fw.integrate.verlet import first_half, second_half
-
+    """Per-pair cost of the engine's pair pass (1 thread, CPU time) for effect subsets, ledger/virial on
+    and off, at the state of Simulation ``s``. All variants are compiled first, then timed in
+    interleaved rounds (fresh copies of the state for every call); the minimum per variant is kept, so
+    load from other jobs on the machine affects every variant alike."""
     numba.set_num_threads(1)
     _use_cpu_clock(1)
     npair = s.pi.shape[0]
-    p = s._params
-    args = lambda: (s.x, s.v, s.rot, s.box, s.pi, s.pj, s.touching.copy(), s.hist.copy(), s.fc.copy(),
-                    s.ti.copy(), s.tj.copy())
+    nd = max(len(s.model.dissipation_channels), 1)
+    args = lambda: (s._params, s.x, s.v, s.rot, s.box, s.pi, s.pj, s.touching.copy(), s.hist.copy(), s.fc.copy(),
+                    s.ti.copy(), s.tj.copy(), s.dt)
     variants = {}
-
-    def add(key, model, effects, ledger, virial):
-        pair = model.build_pair_kernel(frozenset(effects), ledger)
-        pp = _profile_kernels(pair, first_half, second_half, wrap, len(model.dissipation_channels), virial, ledger,
-                              builder.CHUNK)[0]
-        t0 = time.perf_counter()
-        pp(1, p, *args(), s.dt)
-        variants[key] = (pp, [])
-        log(f"  compiled pair pass '{key}' in {time.perf_counter() - t0:.1f} s")
-
-    base = s.model
-    full = ("normal", "damping", "sliding", "rolling", "twisting")
-    for eff in (("normal",), ("normal", "damping"), ("normal", "damping", "sliding"),
-                ("normal", "damping", "sliding", "rolling"), full):
+    full = tuple(s.model.effects)
+    for k in range(1, len(full) + 1):
+        eff = full[:k]
         for ledger, virial in ((True, True), (False, False)):
-            add("+".join(eff) + (", ledger+virial" if ledger else ", no ledger/virial"), base, eff, ledger, virial)
-    for label, cls in _variant_models().items():
-        m = cls(material=base.material, damping_coefficient=base.damping_coefficient)
-        add("all effects, ledger+virial, " + label, m, full, True, True)
+            key = "+".join(eff) + (", ledger+virial" if ledger else ", no ledger/virial")
+            t0 = time.perf_counter()
+            drive = _pair_driver(engine_passes(s, eff, ledger, virial).pair_chunk, nd)
+            drive(1, *args())
+            variants[key] = (drive, [])
+            log(f"  compiled pair pass '{key}' in {time.perf_counter() - t0:.1f} s")
     for _ in range(rounds):
-        for key, (pp, ts) in variants.items():
+        for key, (drive, ts) in variants.items():
             a = args()
             t0 = _clock()
-            pp(1, p, *a, s.dt)
+            drive(1, *a)
             ts.append(_clock() - t0)
     rows = {}
-    for key, (pp, ts) in variants.items():
+    for key, (drive, ts) in variants.items():
         rows[key] = dict(min=min(ts) / npair * 1e9, median=float(np.median(ts)) / npair * 1e9)
         log(f"  pair pass {key}: {rows[key]['min']:.1f} ns per pair (median {rows[key]['median']:.1f})")
     return rows
@@ -707,93 +544,39 @@ def interleaved(sims: dict, *, steps, block=200, log=print, clock="cpu"):
     return out
 
 
-def profile(agg, *, threads=(1, 2), steps=1000, warmup=200, effects_scan=True, sort_scan=True, log=print):
+def profile(agg, *, threads=(1, 2), steps=1000, warmup=200, effects_scan=True, sort_scan=True, lower_bound=True,
+            log=print):
     """Break one step into its parts at the benchmark state; returns a dict of ns per particle-step.
 
-    1-thread figures use the process CPU time (other jobs on the machine inflate wall time), 2-thread
-    figures wall time."""
-    from granular_fw.boundary.periodic import wrap
-    from granular_fw.engine import builder, neighbor
-    from granular_fw.integrate.verlet import first_half, second_half
-
+    The parts are the engine's own compiled loop bodies (``builder.build_passes``) and its rebuild,
+    called alone. 1-thread figures use the process CPU time (other jobs on the machine inflate wall
+    time), 2-thread figures wall time."""
     n = agg["x"].shape[0]
     res = {"N": n, "threads": {}}
     base = make_sim(agg, threads=threads[0])
     base.run(warmup)
-    model = base.model
-    pair = model.build_pair_kernel(base.effects, True)
-    pair_pass, geometry_pass, gather_pass, integrate_pass = _profile_kernels(
-        pair, first_half, second_half, wrap, len(model.dissipation_channels), True, True, builder.CHUNK)
     npair = base.pi.shape[0]
     ntouch = int(np.count_nonzero(base.touching))
     res["pairs"] = npair
     res["touching"] = ntouch
     res["pairs_per_particle"] = npair / n
     res["contacts_per_particle"] = 2 * ntouch / n
-    # Newton iterations of the JKR root: one step's new overlaps against the stored roots
-    sel = base.touching != 0
-    x_prev = base.hist[sel, 8].copy()
-    pi_s, pj_s = base.pi[sel], base.pj[sel]
-    base.run(1)
-    d = base.separations(np.stack([pi_s, pj_s], 1))
-    delta = 2 * model.radius - np.sqrt((d * d).sum(1))
-    its = _root_iterations(model.params().inv_delta0, delta, x_prev)
-    res["jkr_newton_iterations"] = {"mean": float(its.mean()), "max": int(its.max()),
-                                    "hist": np.bincount(its).tolist()}
-    log(f"  N={n}: {npair} pairs ({npair / n:.2f} per particle), {ntouch} touching; JKR root Newton iterations per "
-        f"contact-step: mean {its.mean():.2f}, max {its.max()}, counts by iterations {dict(enumerate(np.bincount(its).tolist()))}")
+    log(f"  N={n}: {npair} pairs ({npair / n:.2f} per particle), {ntouch} touching")
     # how many contacts sit on a yield surface (pointer corrections fire there every step)
     res["at_yield"] = at_yield(base)
     log(f"  fraction of contacts at the yield limit: {res['at_yield']}")
-    p = base._params
-    reps = max(int(2e7 // max(npair, 1)), 5)
-    nreps = max(int(2e7 // n), 5)
     for th in threads:
         numba.set_num_threads(th)
         clock = _use_cpu_clock(th)
         s = make_sim(agg, threads=th)
         s.run(warmup)
-        args = lambda: (s.x.copy(), s.v.copy(), s.rot.copy(), s.box.copy(), s.pi, s.pj, s.touching.copy(),
-                        s.hist.copy(), s.fc.copy(), s.ti.copy(), s.tj.copy())
-        a = args()
-        pair_pass(1, p, *a, s.dt)  # compile
-        tp = []
-        for _ in range(max(int(3e6 // max(npair, 1)), 15)):
-            a = args()  # fresh state each call: the pass updates history and flags in place
-            t0 = _clock()
-            pair_pass(1, p, *a, s.dt)
-            tp.append(_clock() - t0)
-        t_pair = float(np.min(tp))
-        out3 = np.empty((npair, 3))
-        geometry_pass(1, s.x, s.box, s.pi, s.pj, out3)
-        t_geom = _timeit(lambda: geometry_pass(reps, s.x, s.box, s.pi, s.pj, out3)) / reps
-        f = np.empty((n, 3))
-        tau = np.empty((n, 3))
-        gather_pass(1, n, s.inc_start, s.inc, s.touching, s.fc, s.ti, s.tj, f, tau)
-        t_gather = _timeit(lambda: gather_pass(reps, n, s.inc_start, s.inc, s.touching, s.fc, s.ti, s.tj, f, tau)) / reps
-        xi, vi, wi = s.x.copy(), s.v.copy(), s.w.copy()
-        rot, disp = np.zeros((n, 3)), np.zeros((n, 3))
-        m = s.model
-        integrate_pass(1, xi, vi, wi, s.f, s.tau, rot, disp, 1 / m.mass, 1 / m.moment_of_inertia, s.dt, s.box)
-        t_int = _timeit(lambda: integrate_pass(nreps, xi, vi, wi, s.f, s.tau, rot, disp, 1 / m.mass,
-                                               1 / m.moment_of_inertia, s.dt, s.box)) / nreps
-        # neighbour rebuild: build_pairs + transfer + incidence (what the engine's rebuild() does)
-        rc = s.rc
-
-        def rebuild():
-            npi, npj, nst = neighbor.build_pairs(s.x, s.box, rc)
-            mm = npi.shape[0]
-            nt = np.zeros(mm, dtype=np.int8)
-            nh = np.zeros((mm, s.hist.shape[1]))
-            old = np.empty((s.pi.shape[0], 9))
-            rows = np.zeros((mm, 9))
-            neighbor.transfer(npi, npj, s.pj, s.pstart, s.touching, s.hist, nt, nh, old, rows)
-            neighbor.incidence(npi, npj, n)
-
-        rebuild()
-        res.setdefault("neighbour_whatif", {})[th] = neighbour_whatif(s, log=log)
-        t_build = _timeit(lambda: neighbor.build_pairs(s.x, s.box, rc), 5)
-        t_reb = _timeit(rebuild, 5)
+        passes = engine_passes(s)
+        t_pair = time_pair_pass(s, passes, calls=max(int(3e6 // max(npair, 1)), 15))
+        reps = max(int(2e6 // n), 5)
+        t_part = time_particle_pass(s, passes.gather_second_first, reps=reps)
+        t_gather = time_particle_pass(s, passes.gather_only, reps=reps)
+        args = lambda: (s.x, s.box, s.rc, s.pi, s.pj, s.pstart, s.touching, s.hist, s.fc, s.ti, s.tj)
+        t_reb = _timeit(lambda: s._rebuild_fn(*args()), 5)
         # the whole step, as the benchmark runs it, and without observers (no ledger, no virial compiled
         # in), interleaved in 200-step blocks
         s2 = make_sim(agg, threads=th, observers=False)
@@ -803,16 +586,21 @@ def profile(agg, *, threads=(1, 2), steps=1000, warmup=200, effects_scan=True, s
         ns = lambda t: t / n * 1e9
         row = dict(clock=clock, full_step=both["obs"]["ns"], full_step_no_observers=both["noobs"]["ns"],
                    full_step_best_block=both["obs"]["best_block"], pair_pass=ns(t_pair),
-                   pair_geometry_only=ns(t_geom), gather_pass=ns(t_gather), integrate_halves=ns(t_int),
-                   rebuild_once=ns(t_reb), build_pairs_once=ns(t_build), rebuilds_per_step=nreb / steps,
-                   rebuild_amortised=ns(t_reb) * nreb / steps)
+                   particle_pass=ns(t_part), of_which_gather=ns(t_gather), rebuild_once=ns(t_reb),
+                   rebuilds_per_step=nreb / steps, rebuild_amortised=ns(t_reb) * nreb / steps)
         tf = engine_direct(s, nsteps=0, phase=2, calls=15)
         tsn = engine_direct(s, nsteps=100, phase=0, calls=3)
-        row["engine_force_evaluation"] = None if tf is None else ns(tf)
-        row["engine_step_without_rebuilds"] = None if tsn is None else ns(tsn / 100)
-        row["sum_of_parts"] = row["pair_pass"] + row["gather_pass"] + row["integrate_halves"] + row["rebuild_amortised"]
+        row["engine_force_evaluation"] = ns(tf)
+        row["engine_step_without_rebuilds"] = ns(tsn / 100)
+        row["sum_of_parts"] = row["pair_pass"] + row["particle_pass"] + row["rebuild_amortised"]
         row["unaccounted"] = row["full_step"] - row["sum_of_parts"]
         row["pair_pass_per_pair_ns"] = t_pair / npair * 1e9
+        if lower_bound:
+            import lower_bound_kernel
+
+            lb = lower_bound_kernel.compare(n, threads=th, steps=steps, log=log)
+            row["lower_bound_ns_per_contact_step"] = lb["lower bound"]["ns_per_contact_step"]
+            row["engine_over_lower_bound_no_pulls"] = lb["engine_over_lower_bound"]
         res["threads"][th] = row
         log(f"  profile N={n} threads={th} ({clock} time): " + ", ".join(
             f"{k} {v:.3g}" for k, v in row.items() if isinstance(v, float)))
@@ -827,17 +615,18 @@ def profile(agg, *, threads=(1, 2), steps=1000, warmup=200, effects_scan=True, s
         th = threads[0]
         clock = _use_cpu_clock(th)
         L, r0 = float(agg["L"]), float(agg["r0"])
+        default_skin = base.skin / r0
         sims = {
             "generation order": make_sim(agg, threads=th),
             "cell-sorted (2.2 r0 cells)": make_sim(agg, threads=th, order=spatial_order(agg["x"], L, 2.2 * r0)),
             "random permutation": make_sim(agg, threads=th, order=np.random.default_rng(0).permutation(n)),
         }
-        for sk in (0.05, 0.2, 0.3, 0.5):
+        for sk in (0.1, 0.2, 0.5):
             sims[f"skin {sk} r0"] = make_sim(agg, threads=th, skin=sk * r0)
         for sim in sims.values():
             sim.run(warmup)
         rows = interleaved(sims, steps=steps, clock=clock)
-        rows["skin 0.1 r0"] = rows["generation order"]
+        rows[f"skin {default_skin:g} r0 (default)"] = rows["generation order"]
         for k, v in rows.items():
             log(f"  {k}, {th} thread(s): {v['ns']:.1f} ns ({clock} time; best 200-step block {v['best_block']:.1f}), "
                 f"{v['rebuilds']} rebuilds in {steps} steps, {v['pairs']} pairs")
@@ -849,8 +638,7 @@ def profile(agg, *, threads=(1, 2), steps=1000, warmup=200, effects_scan=True, s
 def engine_direct(s, *, nsteps, phase, skin=None, calls=5):
     """Time the engine's own compiled ``advance`` called directly on a copy of the state of ``s``:
     phase 2 = one force evaluation (pair pass + gather + reductions), phase 0 with a huge skin =
-    ``nsteps`` full steps that never stop for a rebuild. Returns seconds per call (minimum), or None
-    where the engine's private signature differs from the one this was written for (329d375)."""
+    ``nsteps`` full steps that never stop for a rebuild. Returns seconds per call (minimum)."""
     m = s.model
     best = None
     for _ in range(calls):
@@ -859,12 +647,9 @@ def engine_direct(s, *, nsteps, phase, skin=None, calls=5):
                 s.box.copy(), s.box_ref.copy(), 1e300 if skin is None else skin, s.pi, s.pj, s.touching.copy(),
                 s.hist.copy(), s.fc.copy(), s.ti.copy(), s.tj.copy(), s.inc_start, s.inc, s.diss_total.copy(),
                 s.work.copy(), s.accum.copy(), s.counters.copy()]
-        try:
-            t0 = _clock()
-            s._advance(*args)
-            t = _clock() - t0
-        except (TypeError, AttributeError):
-            return None
+        t0 = _clock()
+        s._advance(*args)
+        t = _clock() - t0
         best = t if best is None else min(best, t)
     return best
 
@@ -887,119 +672,12 @@ def at_yield(s):
 
 
 # ------------------------------------------------------------------------------------------------
-# what-if: the neighbour search with a dense cell table (periodic boxes), to compare with build_pairs
-# ------------------------------------------------------------------------------------------------
-@njit(cache=True)
-def _dense_cells(x, box, rc):
-    n = x.shape[0]
-    nc = np.empty(3, dtype=np.int64)
-    size = np.empty(3)
-    for a in range(3):
-        nc[a] = max(int(box[a] / rc), 1)
-        size[a] = box[a] / nc[a]
-    ncells = nc[0] * nc[1] * nc[2]
-    cells = np.empty((n, 3), dtype=np.int64)
-    cstart = np.zeros(ncells + 1, dtype=np.int64)
-    keys = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        for a in range(3):
-            c = int(np.floor((x[i, a] + 0.5 * box[a]) / size[a])) % nc[a]
-            cells[i, a] = c
-        keys[i] = cells[i, 0] + nc[0] * (cells[i, 1] + nc[1] * cells[i, 2])
-        cstart[keys[i] + 1] += 1
-    for k in range(ncells):
-        cstart[k + 1] += cstart[k]
-    cursor = cstart[:ncells].copy()
-    order = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        order[cursor[keys[i]]] = i
-        cursor[keys[i]] += 1
-    return nc, cells, order, cstart
-
-
-@njit(parallel=True, cache=True)
-def _scan_dense(x, box, rc, nc, cells, order, cstart, count, start, out_j, fill):
-    n = x.shape[0]
-    rc2 = rc * rc
-    for i in prange(n):
-        c = 0
-        base = start[i] if fill else 0
-        for oz in range(-1, 2):
-            cz = (cells[i, 2] + oz) % nc[2]
-            for oy in range(-1, 2):
-                cy = (cells[i, 1] + oy) % nc[1]
-                for ox in range(-1, 2):
-                    cx = (cells[i, 0] + ox) % nc[0]
-                    key = cx + nc[0] * (cy + nc[1] * cz)
-                    for s in range(cstart[key], cstart[key + 1]):
-                        j = order[s]
-                        if j <= i:
-                            continue
-                        r2 = 0.0
-                        for a in range(3):
-                            d = x[i, a] - x[j, a]
-                            d -= box[a] * np.floor(d * box[3 + a] + 0.5)
-                            r2 += d * d
-                        if r2 < rc2:
-                            if fill:
-                                out_j[base + c] = j
-                            c += 1
-        if fill:
-            for a in range(base + 1, base + c):
-                v = out_j[a]
-                b = a - 1
-                while b >= base and out_j[b] > v:
-                    out_j[b + 1] = out_j[b]
-                    b -= 1
-                out_j[b + 1] = v
-        else:
-            count[i] = c
-
-
-@njit(cache=True)
-def build_pairs_dense(x, box, rc):
-    """Same list as neighbor.build_pairs for a periodic box with >= 3 cells per edge (dense cell table)."""
-    n = x.shape[0]
-    nc, cells, order, cstart = _dense_cells(x, box, rc)
-    count = np.zeros(n, dtype=np.int64)
-    start = np.zeros(n + 1, dtype=np.int64)
-    dummy = np.empty(0, dtype=np.int32)
-    _scan_dense(x, box, rc, nc, cells, order, cstart, count, start, dummy, False)
-    for i in range(n):
-        start[i + 1] = start[i] + count[i]
-    pj = np.empty(start[n], dtype=np.int32)
-    _scan_dense(x, box, rc, nc, cells, order, cstart, count, start, pj, True)
-    pi = np.empty(start[n], dtype=np.int32)
-    for i in range(n):
-        for k in range(start[i], start[i + 1]):
-            pi[k] = i
-    return pi, pj, start
-
-
-def neighbour_whatif(s, *, log=print, reps=7):
-    """Engine build_pairs vs the dense-cell-table variant on the state of ``s`` (same thread count)."""
-    from granular_fw.engine import neighbor
-
-    a = neighbor.build_pairs(s.x, s.box, s.rc)
-    b = build_pairs_dense(s.x, s.box, s.rc)
-    same = all(np.array_equal(u, w) for u, w in zip(a, b))
-    t_engine = _timeit(lambda: neighbor.build_pairs(s.x, s.box, s.rc), reps)
-    t_dense = _timeit(lambda: build_pairs_dense(s.x, s.box, s.rc), reps)
-    n = s.n
-    out = dict(engine_build_pairs=t_engine / n * 1e9, dense_build_pairs=t_dense / n * 1e9, identical_lists=same)
-    log(f"  neighbour search what-if: build_pairs {t_engine * 1e3:.1f} ms, dense cell table {t_dense * 1e3:.1f} ms "
-        f"(identical list: {same})")
-    return out
-
-
-# ------------------------------------------------------------------------------------------------
 # sub-kernel micro-benchmarks (the pieces of the JKR-DT pair kernel on the contacts of a real state)
 # ------------------------------------------------------------------------------------------------
 def subkernel_costs(s, *, reps=200, log=print):
     """ns per contact of each JKR-DT sub-kernel, called in a tight loop over the touching contacts of
     ``s`` (1 thread, CPU time, minimum of 5). Inputs: the stored history, the current geometry and
     rotation vectors of the next step, so the root solve and the yields see the changes of one step."""
-    from granular_fw.contact import jkr_dt
     from granular_fw.contact._vec import rotate
 
     m = s.model
@@ -1013,7 +691,6 @@ def subkernel_costs(s, *, reps=200, log=print):
     jkr_root, normal_force = m.jkr_root, m.normal_force
     sliding_yield, sliding_force = m.sliding_yield, m.sliding_force
     rolling_yield, rolling_torque = m.rolling_yield, m.rolling_torque
-    early = _jkr_root_early_exit
 
     @njit
     def k_geom(reps, p, d, hist, thi, thj):
@@ -1032,16 +709,6 @@ def subkernel_costs(s, *, reps=200, log=print):
             for q in range(d.shape[0]):
                 dd = math.sqrt(d[q, 0] ** 2 + d[q, 1] ** 2 + d[q, 2] ** 2)
                 x = jkr_root(p, 2.0 * p.r0 - dd, hist[q, 8])
-                acc += normal_force(p, x)
-        return acc
-
-    @njit
-    def k_root_early(reps, p, d, hist, thi, thj):
-        acc = 0.0
-        for r in range(reps):
-            for q in range(d.shape[0]):
-                dd = math.sqrt(d[q, 0] ** 2 + d[q, 1] ** 2 + d[q, 2] ** 2)
-                x = early(p, 2.0 * p.r0 - dd, hist[q, 8])
                 acc += normal_force(p, x)
         return acc
 
@@ -1082,7 +749,6 @@ def subkernel_costs(s, *, reps=200, log=print):
         return acc
 
     kernels = {"geometry (sqrt, normal)": k_geom, "jkr_root + normal_force (engine rule)": k_root,
-               "jkr_root + normal_force (stop at |step| <= 1e-8 x)": k_root_early,
                "rotate both pointers": k_rotate, "sliding_yield + sliding_force": k_sliding,
                "rolling_yield + rolling_torque": k_rolling}
     numba.set_num_threads(1)
@@ -1103,7 +769,7 @@ def subkernel_costs(s, *, reps=200, log=print):
 
 def scaling_check(sizes=(1024, 65536), *, steps=1000, warmup=20, log=print):
     """Cost per particle-step at the smallest and largest size, generation order and cell-sorted, one
-    process, 1 thread, CPU time, interleaved in 100-step blocks (the 1.3x target of issue 2)."""
+    process, 1 thread, CPU time, interleaved in 100-step blocks (issue 11: within 1.2x)."""
     _use_cpu_clock(1)
     sims = {}
     for n in sizes:
@@ -1121,7 +787,7 @@ def scaling_check(sizes=(1024, 65536), *, steps=1000, warmup=20, log=print):
     for label in ("generation order", "cell-sorted"):
         r = rows[f"N={hi} {label}"]["ns"] / rows[f"N={lo} {label}"]["ns"]
         rows[f"ratio {label}"] = r
-        log(f"  ratio N={hi} / N={lo}, {label}: {r:.2f} (target <= 1.3)")
+        log(f"  ratio N={hi} / N={lo}, {label}: {r:.2f} (target <= {TARGETS['flat_in_N_vs_16384']})")
     return rows
 
 
@@ -1172,11 +838,13 @@ def accuracy_vs_cost(agg, *, fractions=(0.05, 0.1, 0.2, 0.4), t_total_tc=1000.0,
 # ------------------------------------------------------------------------------------------------
 # LAMMPS
 # ------------------------------------------------------------------------------------------------
-def bench_lammps(agg, *, steps, warmup, nranks, newton="off", log=print):
+def bench_lammps(agg, *, steps, warmup, nranks, newton="off", skin=None, log=print):
+    """LAMMPS on the same aggregate; ``skin`` [m] defaults to the engine's (Simulation's default)."""
     import lammps_jkr
 
     model = make_model()
-    skin = 0.1 * model.radius  # Simulation's default skin
+    if skin is None:
+        skin = make_sim(agg, threads=None, observers=False).skin
     out = lammps_jkr.run_lammps(agg, model=model, steps=steps, warmup=warmup, dt=model.default_dt(), skin=skin,
                                 dLdt=2.0 * BOUNDARY_SPEED, nranks=nranks, newton=newton)
     return out
@@ -1257,22 +925,30 @@ def table(results, threads, ranks):
 
 
 def verdict(results, threads):
+    """The issue-11 targets that this run can judge."""
     out = []
     r16 = results.get(16384)
+    target = TARGETS["ours_over_lammps_N16384"]
     if r16:
-        for t, target in ((1, TARGETS["ns_1thread_N16384"]), (2, TARGETS["ns_2threads_N16384"])):
-            o = r16["ours"].get(t)
-            if o:
-                ns = o["ns_per_particle_step"]
-                out.append(f"N=16384, {t} thread(s): {ns:.0f} ns/particle-step, target <= {target:.0f}: "
-                           f"{'MET' if ns <= target else f'missed by {ns / target:.2f}x'}")
-    if 65536 in results and 1024 in results:
         for t in threads:
-            a, b = results[1024]["ours"].get(t), results[65536]["ours"].get(t)
-            if a and b:
-                ratio = b["ns_per_particle_step"] / a["ns_per_particle_step"]
-                out.append(f"cost ratio N=65536 / N=1024, {t} thread(s): {ratio:.2f} (target <= 1.3: "
-                           f"{'MET' if ratio <= 1.3 else 'missed'})")
+            o, l = r16["ours"].get(t), r16.get("lammps", {}).get(t)
+            if o and l:
+                ratio = o["ns_per_particle_step"] / l["ns_per_particle_step"]
+                out.append(f"N=16384, {t} thread(s) / {t} rank(s): ours / LAMMPS = {ratio:.2f}, target <= {target}: "
+                           f"{'MET' if ratio <= target else f'missed by {ratio / target:.2f}x'}")
+        flat = TARGETS["flat_in_N_vs_16384"]
+        for n in (1024, 65536):
+            for t in threads:
+                a, b = results.get(n, {}).get("ours", {}).get(t), r16["ours"].get(t)
+                if a and b:
+                    ratio = a["ns_per_particle_step"] / b["ns_per_particle_step"]
+                    out.append(f"cost per particle-step N={n} / N=16384, {t} thread(s): {ratio:.2f} (target <= {flat}: "
+                               f"{'MET' if ratio <= flat else 'missed'})")
+    for n, r in sorted(results.items()):
+        for t, lb in r.get("lower_bound", {}).items():
+            ratio = lb["engine_over_lower_bound"]
+            out.append(f"N={n}, {t} thread(s): engine / lower-bound kernel = {ratio:.2f} (target <= "
+                       f"{TARGETS['over_lower_bound']}: {'MET' if ratio <= TARGETS['over_lower_bound'] else 'missed'})")
     return out
 
 
@@ -1298,6 +974,10 @@ def main(argv=None):
     ap.add_argument("--lammps", action="store_true", help="also run LAMMPS on the same aggregates")
     ap.add_argument("--ranks", type=int, nargs="+", default=[1, 2], help="LAMMPS MPI ranks")
     ap.add_argument("--newton", default="off", choices=["on", "off"], help="LAMMPS newton setting")
+    ap.add_argument("--lammps-skin", type=float, default=None,
+                    help="LAMMPS neighbour skin [r0] (default: the engine's, Simulation's default)")
+    ap.add_argument("--lower-bound", action="store_true",
+                    help="also run the fixed-contact-list lower-bound kernel (lower_bound_kernel.py) beside the engine")
     ap.add_argument("--quick", action="store_true", help="smoke test: N = 1024, 4096, 300 steps")
     ap.add_argument("--profile", type=int, nargs="*", default=None, metavar="N",
                     help="profile the step at these sizes (default 16384) instead of the table")
@@ -1306,7 +986,6 @@ def main(argv=None):
     ap.add_argument("--scaling", action="store_true",
                     help="N=65536 vs N=1024 cost, generation order vs cell-sorted (1 thread, CPU time, interleaved)")
     ap.add_argument("--accuracy-time", type=float, default=1000.0, help="physical time of each accuracy run [t_c]")
-    ap.add_argument("--no-workaround", action="store_true", help="run the engine without the numba #9769 workaround")
     ap.add_argument("--omp-wait", choices=["default", "passive", "active"], default="default",
                     help="set OMP_WAIT_POLICY before numba starts its OpenMP threads (passive: no spinning "
                          "at barriers; much faster with 2 threads on a shared machine)")
@@ -1318,21 +997,24 @@ def main(argv=None):
         args.steps = min(args.steps, 300)
     if args.omp_wait != "default":
         os.environ["OMP_WAIT_POLICY"] = args.omp_wait.upper()  # read when the OpenMP runtime starts
-    apply_workaround(not args.no_workaround)
     info = machine_info()
     info["OMP_WAIT_POLICY"] = os.environ.get("OMP_WAIT_POLICY")
     print(f"# granular_fw engine benchmark  ({info.get('cpu')}, {info['cores']} cores, numba {info['numba']}, "
           f"threading layer {info['threading_layer']}, load average {info['loadavg'][0]:.2f})")
-    if WORKAROUND["applied"]:
-        print(f"# NOTE: {WORKAROUND['reason']}")
     model = make_model()
+    import granular_fw as gf
+
+    skin_r0 = gf.Simulation(np.zeros((1, 3)), model=model).skin / model.radius
+    lammps_skin = None if args.lammps_skin is None else args.lammps_skin * model.radius
     print(f"# ice r0 = {model.radius:g} m, dt = {model.default_dt():.4g} s (0.1 t_c), phi = 0.1, v_thermal = "
-          f"{V_THERMAL} m/s, box stretch dL/dt = {2 * BOUNDARY_SPEED} m/s along x, skin 0.1 r0, observers every {OBS_EVERY}")
+          f"{V_THERMAL} m/s, box stretch dL/dt = {2 * BOUNDARY_SPEED} m/s along x, skin {skin_r0:g} r0 (LAMMPS "
+          f"{skin_r0 if args.lammps_skin is None else args.lammps_skin:g} r0), observers every {OBS_EVERY}")
     record = dict(date=datetime.datetime.now().isoformat(timespec="seconds"), argv=sys.argv, machine=info,
-                  workaround=dict(WORKAROUND), targets=TARGETS, reference=REFERENCE,
+                  targets=TARGETS,
                   settings=dict(steps=args.steps, warmup=args.warmup, threads=args.threads, ranks=args.ranks,
                                 v_thermal=V_THERMAL, boundary_speed=BOUNDARY_SPEED, obs_every=OBS_EVERY,
-                                dt=model.default_dt(), newton=args.newton))
+                                dt=model.default_dt(), newton=args.newton, skin_r0=skin_r0,
+                                lammps_skin_r0=skin_r0 if args.lammps_skin is None else args.lammps_skin))
     if args.scaling:
         print("# scaling: smallest vs largest size, 1 thread, CPU time, interleaved")
         record["scaling"] = scaling_check((min(args.sizes), max(args.sizes)), steps=min(args.steps, 1000),
@@ -1378,8 +1060,8 @@ def main(argv=None):
                 r["bitwise_identical_across_threads"] = all(np.array_equal(finals[ts[0]], finals[t]) for t in ts[1:])
             for k in ranks:
                 try:
-                    reps = [bench_lammps(agg, steps=args.steps, warmup=args.warmup, nranks=k, newton=args.newton)
-                            for _ in range(args.repeats)]
+                    reps = [bench_lammps(agg, steps=args.steps, warmup=args.warmup, nranks=k, newton=args.newton,
+                                         skin=lammps_skin) for _ in range(args.repeats)]
                     l = min(reps, key=lambda q: q["ns_per_particle_step"])
                     l["repeats_ns"] = [q["ns_per_particle_step"] for q in reps]
                 except Exception as e:  # noqa: BLE001
@@ -1391,6 +1073,11 @@ def main(argv=None):
                       f"{l['loop_time']:.2f} s, {l['neighbor_builds']} neighbour builds, neighbours/atom "
                       f"{l['neighs_per_atom']}, contacts {l.get('contacts_start')} -> {l.get('contacts_end')}, "
                       f"Pair {l['pair_percent']}% Neigh {l['neigh_percent']}%", flush=True)
+            if args.lower_bound:
+                import lower_bound_kernel
+
+                r["lower_bound"] = {t: lower_bound_kernel.compare(n, threads=t, steps=args.steps, warmup=args.warmup)
+                                    for t in args.threads}
             results[n] = r
         print()
         print(table(results, args.threads, ranks))

@@ -124,25 +124,7 @@ def build_pair(law, effects, ledger):
         n = (dx / d, dy / d, dz / d)
         delta = 2.0 * p.r0 - d
         made = touching != 1
-        if made:
-            # creation at delta >= 0 (or seeded): pointers along the line of centres
-            ni = (-n[0], -n[1], -n[2])
-            nj = n
-            s = ZERO3
-            phi = 0.0
-            x_old = FRESH
-            rate_old = 0.0
-            if touching == 2:
-                delta_old = delta  # seeded contact: no approach speed
-            else:
-                # overlap at the start of this step, from the relative displacement dt * dv. Not
-                # clamped at 0: a pair that already overlaps at t = 0 then gets its real normal
-                # velocity as damping rate, not delta/dt (a spurious kick and loss ~ 1/dt)
-                ex = dx - dt * dvx
-                ey = dy - dt * dvy
-                ez = dz - dt * dvz
-                delta_old = 2.0 * p.r0 - math.sqrt(ex * ex + ey * ey + ez * ez)
-        else:
+        if touching == 1:
             ni = n
             nj = n
             if POINTERS:
@@ -186,6 +168,24 @@ def build_pair(law, effects, ledger):
                         ti[k, a] = 0.0
                         tj[k, a] = 0.0
                     return 0
+        else:
+            # creation at delta >= 0 (or seeded): pointers along the line of centres
+            ni = (-n[0], -n[1], -n[2])
+            nj = n
+            s = ZERO3
+            phi = 0.0
+            x_old = FRESH
+            rate_old = 0.0
+            if touching == 2:
+                delta_old = delta  # seeded contact: no approach speed
+            else:
+                # overlap at the start of this step, from the relative displacement dt * dv. Not
+                # clamped at 0: a pair that already overlaps at t = 0 then gets its real normal
+                # velocity as damping rate, not delta/dt (a spurious kick and loss ~ 1/dt)
+                ex = dx - dt * dvx
+                ey = dy - dt * dvy
+                ez = dz - dt * dvz
+                delta_old = 2.0 * p.r0 - math.sqrt(ex * ex + ey * ey + ez * ez)
         x = normal_state(p, delta, x_old)
         fn = normal_force(p, x)
         if made:

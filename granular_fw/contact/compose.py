@@ -58,7 +58,7 @@ def _material_converter(value):
     raise TypeError(f"material must be a Material or a preset name, got {value!r}")
 
 
-@njit
+@njit(inline="always")
 def overlap_state(p, delta, x_old):
     return delta
 

@@ -10,12 +10,12 @@ from numba import njit
 from ..compose import DampingPart, parameter
 
 
-@njit
+@njit(inline="always")
 def damping_force(p, rate):
     return p.damping * rate
 
 
-@njit
+@njit(inline="always")
 def eq5_dissipation(p, rate, rate_old, made, dt):
     """c dt (3 r^2 + r_old^2)/4: the trapezoid work of the damping force over the step plus
     (r - r_old)^2/4 >= 0, so the booking is never negative and closes to O(dt^2); r_old = r on making."""
@@ -41,7 +41,7 @@ class Eq5Damping(DampingPart):
         return model.damping_coefficient == 0.0
 
 
-@njit
+@njit(inline="always")
 def viscous_dissipation(p, rate, rate_old, made, dt):
     """c dt (3 r^2 + r_old^2)/4, which exceeds the trapezoid work c dt (r_old + r) r/2 by
     c dt (r - r_old)^2/4 >= 0; on the making step F_d starts (r_old = 0): the trapezoid c dt r^2/2."""

@@ -59,7 +59,7 @@ def sliding_force(p, ni, nj, n, d):
     return f, scale(-kr, cross(ni, zeta)), scale(kr, cross(nj, zeta))
 
 
-@njit
+@njit(inline="always")
 def sliding_excess_energy(p, excess):
     return 0.5 * p.k_s * excess * excess
 
@@ -120,7 +120,7 @@ def rolling_torque(p, ni, nj):
     return scale(-p.k_r * p.reduced_radius**2, cross(ni, nj))
 
 
-@njit
+@njit(inline="always")
 def rolling_excess_energy(p, excess):
     return 0.5 * p.k_r * excess * excess
 
@@ -160,18 +160,18 @@ def twisting_yield(p, phi):
     return phi
 
 
-@njit
+@njit(inline="always")
 def twisting_energy(p, phi):
     return 0.5 * p.k_t * phi**2
 
 
-@njit
+@njit(inline="always")
 def twisting_torque(p, phi):
     """T_t,i = -k_t phi n_c = -T_t,j."""
     return p.k_t * phi
 
 
-@njit
+@njit(inline="always")
 def twisting_dissipation(p, phi, clipped):
     """k_t phi_c (|phi| - phi_c): yield torque x slip (the spring drop less k_t excess^2 / 2)."""
     excess = abs(phi) - abs(clipped)

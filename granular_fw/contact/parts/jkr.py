@@ -52,13 +52,13 @@ def normal_energy(p, x):
     return p.u_scale * x4 * (0.8 * x3 * x3 - (4.0 / 3.0) * x3 + 1.0 / 3.0)
 
 
-@njit
+@njit(inline="always")
 def jkr_detaches(p, delta):
     """Snap-off at delta < -delta_c."""
     return delta < -p.delta_c
 
 
-@njit
+@njit(inline="always")
 def jkr_friction_load(p, delta, x):
     """|F_N + 2 F_c| (Thornton & Yin 1991; LAMMPS's JKR F_n,crit): >= F_c on the stable branch."""
     return abs(normal_force(p, x) + 2.0 * p.f_c)

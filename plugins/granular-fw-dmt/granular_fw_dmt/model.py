@@ -60,17 +60,17 @@ def normal_energy(p, delta):
     return u
 
 
-@njit
+@njit(inline="always")
 def dmt_detaches(p, delta):
     return delta < 0.0
 
 
-@njit
+@njit(inline="always")
 def dmt_must_detach(p, delta):
     return delta < -p.delta_break
 
 
-@njit
+@njit(inline="always")
 def dmt_friction_load(p, delta, x):
     return hertz_load(p, delta)
 
@@ -149,7 +149,7 @@ def carry_spring(s, n, twist):
     return axpy(math.sin(twist), cross(n, t), scale(math.cos(twist), t))
 
 
-@njit
+@njit(inline="always")
 def mindlin_spring(p, s, made, n, d, dv, thi, thj, dt, load):
     """The new spring, F_t,i, T_i, T_j and the Coulomb slip's dissipation (see the module docstring)."""
     th = add(thi, thj)
@@ -174,7 +174,7 @@ def mindlin_spring(p, s, made, n, d, dv, thi, thj, dt, load):
     return s, ft, tq, tq, dissipated
 
 
-@njit
+@njit(inline="always")
 def mindlin_energy(p, s):
     return 0.5 * p.k_tan * dot(s, s)
 
@@ -229,3 +229,19 @@ class DMTMindlin(ComposedContactModel):
     normal_stiffness = property(DMTNormal.stiffness)
     tangential_stiffness = property(MindlinCoulomb.stiffness)
     damping_constant = property(lambda self: ViscousDamping.param_values(self)["damping"])
+
+    def collision_time(self):
+        """t_c = 1/omega_0 = sqrt((m0/2) / k_eq), k_eq = 2 E* a_eq at delta_eq: the definition behind T19 Eq. 6
+        (for JKR it gives 0.9536 for Eq. 6's 0.95); here t_c = 0.8871 r0^(7/6) rho^(1/2) gamma^(-1/6) E*^(-1/3)."""
+        return math.sqrt(0.5 * self.mass / self.normal_stiffness)
+
+    def default_dt(self):
+        return 0.1 * self.collision_time()
+
+    def network_sound_speed(self, phi):
+        """T19 Eq. 10, sqrt(E / (rho r0^3)) phi, E_roll -> E: rolling is free here, and loose networks of freely rolling
+        spheres (coordination < 4) lack linear rigidity. Erring slow, E = min > 0 of E_t = (mu F_a)^2 / (2 k_t) (spring
+        at the Coulomb limit, load F_a), E_b = (8/5) F_a delta_eq (breaking); ice: E_roll / 146. See docs/tensile.md"""
+        e_t = (self.friction_coefficient * self.adhesion_force) ** 2 / (2.0 * self.tangential_stiffness)
+        e = min(e for e in (e_t, 1.6 * self.adhesion_force * self.equilibrium_overlap) if e > 0.0)
+        return math.sqrt(e / (self.density * self.radius**3)) * phi
