@@ -27,6 +27,7 @@ from __future__ import annotations
 import abc
 import collections
 import functools
+import math
 from typing import ClassVar
 
 import attrs
@@ -76,6 +77,37 @@ class ContactModel(abc.ABC):
     @abc.abstractmethod
     def max_stable_dt(self) -> float:
         """Upper bound on dt [s]; the integrator refuses larger steps."""
+
+    # --- scales the protocols need (granular_fw.protocol: the tensile job) -------------------------
+    # A law that runs ``granular-fw tensile --model NAME`` gives network_sound_speed (and collision_time
+    # unless t_c = 10 default_dt); the predictions are optional (None: the results and plots then carry no
+    # reference line and no ratio). ``phi`` may be an array (the plots pass one).
+    @property
+    def density(self) -> float:
+        """Material density of a monomer, rho0 = m0 / ((4/3) pi r0^3) [kg m^-3]."""
+        return self.mass / (4.0 / 3.0 * math.pi * self.radius**3)
+
+    def collision_time(self) -> float:
+        """The contact time scale t_c [s]: the compression rate is C_v / t_c (K13b), and the shipped laws
+        step at dt = 0.1 t_c. Default: 10 ``default_dt()``, that relation read backwards (override it)."""
+        return 10.0 * self.default_dt()
+
+    def network_sound_speed(self, phi) -> float:
+        """Effective sound speed c_s,eff [m/s] of a contact network of these monomers at filling factor
+        ``phi``: the default stretching speed is a fraction of it, and the compression face, the relax
+        length and the refusal of a dynamic stretch are measured in it. A law should err slow (a scale too
+        fast would call a dynamic run quasi-static; one too slow only costs steps)."""
+        raise NotImplementedError(f"{type(self).__name__} gives no network_sound_speed(phi): the tensile "
+                                  "protocol needs it for v_b, the compression cap and the relax length")
+
+    def tensile_strength_prediction(self, phi) -> float | None:
+        """A closed-form tensile strength [Pa] at ``phi`` to compare P_max with (JKR-DT: T19 Eq. 33), or
+        None where the law has none."""
+        return None
+
+    def compressive_strength_prediction(self, phi) -> float | None:
+        """A closed-form compressive strength [Pa] at ``phi`` (JKR-DT: K13b / T19 Eq. 9), or None."""
+        return None
 
     # --- kernels ----------------------------------------------------------------------------------
     @abc.abstractmethod

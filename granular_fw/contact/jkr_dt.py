@@ -24,6 +24,7 @@ from typing import ClassVar
 
 import attrs
 
+from ..physics import compressive_strength_eq9, sound_speed_eq10, tensile_strength_eq33
 from .compose import ComposedContactModel
 from .parts.damping import Eq5Damping
 from .parts.dt import (DTRolling, DTSliding, DTTwisting, rolling_energy, rolling_torque, rolling_yield,
@@ -73,6 +74,26 @@ class JKRDominikTielens(ComposedContactModel):
         covers monomers with several contacts. Ice: 8.7e-11 s = 0.45 t_c, so T19's 0.7 t_c is refused."""
         c = self.constants
         return 1.0 / math.sqrt(7.0 * c.k_slide / c.mass)
+
+    # --- the protocol's scales (ContactModel) -----------------------------------------------------
+    def collision_time(self):
+        """t_c = 0.95 r0^(7/6) rho^(1/2) / (gamma^(1/6) E*^(1/3)) (T19 Eq. 6, W07); 1.9365e-10 s for ice.
+        It is 1/omega_0 of the normal oscillation about equilibrium, omega_0^2 = k_eq / (m0/2) with
+        k_eq = 1.2 E* a0: sqrt(m0 / (2.4 E* a0)) has the prefactor 0.9536 (0.4 % above Eq. 6's 0.95)."""
+        return self.constants.collision_time
+
+    def network_sound_speed(self, phi):
+        """c_s,eff = sqrt(E_roll / (rho r0^3)) phi, E_roll = 6 pi^2 gamma r0 xi_crit (T19 Eq. 10 and Eq. 1):
+        a network whose softest restructuring mode is rolling; 21.77 phi m/s for ice."""
+        return float(sound_speed_eq10(self.material, phi))
+
+    def tensile_strength_prediction(self, phi):
+        """P_max = 0.12 F_c / r0^2 phi^1.8 (T19 Eq. 33); 8.96e3 Pa for ice at phi = 0.1."""
+        return tensile_strength_eq33(self.material, phi)
+
+    def compressive_strength_prediction(self, phi):
+        """P_comp = E_roll phi^3 / r0^3 (K13b; T19 Eq. 9 with T19's E_roll)."""
+        return compressive_strength_eq9(self.material, phi)
 
 
 # per-contact history columns, by name
