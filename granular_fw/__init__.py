@@ -8,6 +8,7 @@ from .integrate.base import Integrator
 from .integrate.verlet import VelocityVerlet
 from .materials import Material, derived, material
 from .observe.base import Observer
+from .protocol.base import Protocol
 from .registry import available, get_class, refresh, register
 from .simulation import Simulation
 
@@ -15,6 +16,6 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Boundary", "CompressingPeriodic", "ContactModel", "Integrator", "JKRDominikTielens", "Material",
-    "MovingPeriodic", "Observer", "Open", "Periodic", "Simulation", "VelocityVerlet", "available",
+    "MovingPeriodic", "Observer", "Open", "Periodic", "Protocol", "Simulation", "VelocityVerlet", "available",
     "derived", "get_class", "material", "refresh", "register",
 ]

@@ -10,6 +10,10 @@ OPTIONS = [
     ("--n", "n", int, "number of monomers (power of two)"),
     ("--phi-init", "phi_init", float, "filling factor at the end of compression"),
     ("--material", "material", str, "ice or silicate"),
+    ("--model", "contact_model", str, "contact law by registry name (`granular-fw plugins`): jkr_dt (default, T19) "
+     "or e.g. dmt_mindlin (the granular-fw-dmt plugin)"),
+    ("--model-option", "model_options", "keyvalue", "a field of the contact law, KEY=VALUE (repeatable), "
+     "e.g. friction_coefficient=0.5 for dmt_mindlin"),
     ("--radius", "radius", "length", "monomer radius, e.g. 0.1um"),
     ("--gamma", "surface_energy", float, "surface energy [J m^-2]"),
     ("--xi-crit", "critical_rolling_displacement", "length", "critical rolling displacement, e.g. 8A or 0.8nm"),
@@ -40,6 +44,20 @@ def _length(text):
     return parse_length(t)
 
 
+def _key_values(items):
+    """["a=1", "b=x"] -> {"a": 1.0, "b": "x"} (numbers where they parse)."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"--model-option takes KEY=VALUE, got {item!r}")
+        try:
+            out[key.strip()] = float(value)
+        except ValueError:
+            out[key.strip()] = value.strip()
+    return out
+
+
 def _config(args):
     from .tensile import TensileConfig
 
@@ -47,7 +65,7 @@ def _config(args):
     for flag, key, typ, _ in OPTIONS:
         val = getattr(args, key)
         if val is not None:
-            given[key] = _length(val) if typ == "length" else val
+            given[key] = _length(val) if typ == "length" else _key_values(val) if typ == "keyvalue" else val
     cfg = TensileConfig.from_toml(args.config, **given) if args.config else TensileConfig.from_mapping(given)
     if cfg.initial_state:
         from ..preflight import check_h5_file
@@ -61,6 +79,8 @@ def _add_options(sp):
     for flag, key, typ, hlp in OPTIONS:
         if typ == "flag":
             sp.add_argument(flag, dest=key, action="store_const", const=True, default=None, help=hlp)
+        elif typ == "keyvalue":
+            sp.add_argument(flag, dest=key, action="append", default=None, metavar="KEY=VALUE", help=hlp)
         else:
             sp.add_argument(flag, dest=key, type=str if typ == "length" else typ, default=None, help=hlp)
 
@@ -81,7 +101,6 @@ def _check_outputs(args, checkpoint=False):
 
 
 def _cmd_tensile(args):
-    from ..physics import tensile_strength_eq33
     from .tensile import run_tensile
 
     _check_outputs(args, checkpoint=True)
@@ -92,7 +111,7 @@ def _cmd_tensile(args):
           f"{cfg.sound_speed():.4g} m/s ({'given' if cfg.boundary_speed is not None else 'default ratio'})",
           flush=True)
     res = run_tensile(cfg, out=args.out, checkpoint_every=args.checkpoint_every, resume=not args.fresh)
-    pred = res["eq33_prediction_Pa"]
+    pred = res["eq33_prediction_Pa"]  # None: the law has no Eq. 33 (no ratio is printed)
     qs = "quasi-static" if res["quasi_static"] else "NOT QUASI-STATIC (quasi_static: false)"
     print(f"[{qs}] v_b = {res['boundary_speed_m_s']:.4g} m/s = {res['boundary_speed_over_sound_speed']:.3g} c_s,eff; "
           f"compression face <= {res['compression_max_face_over_sound_speed']:.3g} c_s,eff (cap "
@@ -100,11 +119,17 @@ def _cmd_tensile(args):
           f"stopped: {res['stop_reason']}")
     print(f"tensile strength P_max = {res['tensile_strength_coarse_Pa']:.4g} Pa at "
           f"{res['phi_at_peak_coarse_over_phi_init']:.3f} phi_init (windows of {res['coarse_window_steps']} steps, "
-          f"phi changing <= 10 % in each: T19 section 2.5); ratio to Eq. 33 {res['tensile_strength_coarse_Pa'] / pred:.3f}")
+          f"phi changing <= 10 % in each: T19 section 2.5)"
+          + (f"; ratio to Eq. 33 {res['tensile_strength_coarse_Pa'] / pred:.3f}" if pred is not None else ""))
     print(f"  with the {res['window_steps']}-step windows: {res['tensile_strength_Pa']:.4g} Pa at phi = "
-          f"{res['phi_at_peak']:.4g} ({res['phi_at_peak_over_phi_init']:.3f} phi_init); ratio {res['ratio_to_eq33']:.3f}")
-    print(f"Eq. 33 (0.12 F_c/r0^2 phi_init^1.8) = {pred:.4g} Pa")
-    print(f"compressive strength (Eq. 9, E_roll of T19) at phi_init = {res['compressive_strength_eq9_Pa']:.4g} Pa")
+          f"{res['phi_at_peak']:.4g} ({res['phi_at_peak_over_phi_init']:.3f} phi_init)"
+          + (f"; ratio {res['ratio_to_eq33']:.3f}" if pred is not None else ""))
+    if pred is not None:
+        print(f"Eq. 33 (0.12 F_c/r0^2 phi_init^1.8) = {pred:.4g} Pa")
+    else:
+        print(f"contact law {res['contact_model']}: no closed-form tensile strength to compare with (no Eq. 33)")
+    if res["compressive_strength_eq9_Pa"] is not None:
+        print(f"compressive strength (Eq. 9, E_roll of T19) at phi_init = {res['compressive_strength_eq9_Pa']:.4g} Pa")
     print(f"{res['steps']} steps, {res['particle_steps']:.3g} particle-steps, {res['wall_time_s']:.1f} s; "
           f"wrote {args.out} and {', '.join(res.get('plots', []))}")
     if args.json:

@@ -9,7 +9,6 @@ from typing import ClassVar
 import attrs
 import numpy as np
 
-from ..physics import sound_speed_eq10
 from .base import Protocol
 
 
@@ -35,7 +34,8 @@ def _set_rates(sim, speed=(0.0, 0.0, 0.0), strain=(0.0, 0.0, 0.0)):
 @attrs.define
 class Compress(Protocol):
     """Static isotropic compression: all three periodic edges shrink at the strain rate
-    dL/dt = -min(C_v / t_c, 2 beta c_s,eff(phi) / L) L (Kataoka et al. 2013b use a constant C_v; the
+    dL/dt = -min(C_v / t_c, 2 beta c_s,eff(phi) / L) L, t_c and c_s,eff the contact law's
+    (``collision_time``, ``network_sound_speed``) (Kataoka et al. 2013b use a constant C_v; the
     optional sound-speed cap keeps the face speed |dL/dt|/2 below beta c_s,eff). At every target
     filling factor the full state is snapshotted (``context["snapshot"](sim, phi)``), so one compression
     serves a whole phi_init sweep. Stops at the largest target."""
@@ -62,10 +62,10 @@ class Compress(Protocol):
             raise ValueError(f"compression rate C_v must be > 0, got {value!r}")
 
     def _strain_rate(self, sim):
-        tc = sim.model.constants.collision_time
+        tc = sim.model.collision_time()
         rate = self.rate / tc
         if self.max_speed_ratio is not None:
-            cs = float(sound_speed_eq10(sim.model.material, sim.filling_factor()))
+            cs = float(sim.model.network_sound_speed(sim.filling_factor()))
             rate = min(rate, 2.0 * self.max_speed_ratio * cs / sim.box[0])
         return rate
 
@@ -81,7 +81,7 @@ class Compress(Protocol):
     def update(self, sim, context):
         r = -self._strain_rate(sim)
         _set_rates(sim, strain=(r, r, r))
-        cs = float(sound_speed_eq10(sim.model.material, sim.filling_factor()))
+        cs = float(sim.model.network_sound_speed(sim.filling_factor()))
         face = 0.5 * abs(r) * sim.box[0]
         self.max_face_ratio = max(self.max_face_ratio, face / cs)
         # c_s,eff describes a network that spans the box; before the aggregate touches its images
@@ -184,8 +184,8 @@ class Stretch(Protocol):
     windows start with the stage). Stops at phi <= ``stop_phi_ratio`` phi_init, or by
     :func:`stretch_stop` once P_x has fallen well below its peak.
 
-    v_b >= c_s,eff(phi_init) (T19 Eq. 10) is refused unless ``allow_dynamic``; above
-    ``quasi_static_ratio`` c_s,eff it warns and ``quasi_static`` is False."""
+    v_b >= c_s,eff(phi_init) (the law's ``network_sound_speed``; T19 Eq. 10 for JKR-DT) is refused unless
+    ``allow_dynamic``; above ``quasi_static_ratio`` c_s,eff it warns and ``quasi_static`` is False."""
 
     name: ClassVar[str] = "stretch"
     boundary_speed: float = attrs.field(default=0.1, converter=float)
@@ -225,7 +225,7 @@ class Stretch(Protocol):
                 "a free cluster apart and measure no tensile strength. Compress to a higher phi_init or use "
                 "more monomers so the aggregate touches its periodic images.")
         self.phi_init = sim.filling_factor()
-        cs = float(sound_speed_eq10(sim.model.material, self.phi_init))
+        cs = float(sim.model.network_sound_speed(self.phi_init))
         self.speed_ratio = self.boundary_speed / cs
         check_boundary_speed(self.boundary_speed, cs, self.phi_init, self.allow_dynamic, self.quasi_static_ratio)
         self.start_step = sim.step
@@ -285,14 +285,14 @@ def check_boundary_speed(v_b, sound_speed, phi, allow_dynamic=False, quasi_stati
     if ratio >= 1.0 and not allow_dynamic:
         raise DynamicStretchError(
             f"boundary_speed v_b = {v_b:.4g} m/s is at or above the effective sound speed c_s,eff = "
-            f"{sound_speed:.4g} m/s at phi_init = {phi:.4g} (T19 Eq. 10): the stretch would measure inertia, "
-            f"not strength. Allowed: v_b < c_s,eff (quasi-static below {quasi_static_ratio} c_s,eff = "
-            f"{quasi_static_ratio * sound_speed:.4g} m/s), or pass allow_dynamic (--allow-dynamic)")
+            f"{sound_speed:.4g} m/s at phi_init = {phi:.4g} (the contact law's; T19 Eq. 10 for JKR-DT): the "
+            f"stretch would measure inertia, not strength. Allowed: v_b < c_s,eff (quasi-static below "
+            f"{quasi_static_ratio} c_s,eff = {quasi_static_ratio * sound_speed:.4g} m/s), or pass allow_dynamic (--allow-dynamic)")
     if ratio > quasi_static_ratio:
         warnings.warn(
             f"v_b = {v_b:.4g} m/s = {ratio:.3g} c_s,eff exceeds {quasi_static_ratio} c_s,eff = "
-            f"{quasi_static_ratio * sound_speed:.4g} m/s at phi = {phi:.4g} (T19 Eq. 10): stretching is not "
-            f"quasi-static (results carry quasi_static = false)", PhysicsWarning, stacklevel=3)
+            f"{quasi_static_ratio * sound_speed:.4g} m/s at phi = {phi:.4g} (the contact law's; T19 Eq. 10 for "
+            f"JKR-DT): stretching is not quasi-static (results carry quasi_static = false)", PhysicsWarning, stacklevel=3)
     return ratio
 
 

@@ -19,6 +19,7 @@ import tomllib
 
 import attrs
 
+from ..protocol.config import LATE_KEYS
 from ..protocol.tensile import TensileConfig
 
 # the keys that act only after the compression; every other key (physics, N, seed, compression settings,
@@ -187,7 +188,9 @@ def run_settings(partial: dict, where: str = "run") -> dict:
     except (ValueError, TypeError) as exc:
         raise GridError(f"{where}: settings {partial}: {exc}") from None
     d = attrs.asdict(cfg)
-    return {k: v for k, v in d.items() if k not in NOT_HASHED}
+    # keys added after sweeps had run (the contact law) count only when set otherwise: the runs of the
+    # default law keep their names
+    return {k: v for k, v in d.items() if k not in NOT_HASHED and not (k in LATE_KEYS and v == LATE_KEYS[k])}
 
 
 def _digest(d: dict) -> str:
@@ -197,7 +200,7 @@ def _digest(d: dict) -> str:
 def run_hash(settings: dict) -> str:
     """16 hex digits naming a run: a hash of its resolved settings (key order and int/float spelling do not
     matter; a changed default or a new TensileConfig key renames every run, so results of other code are
-    never mixed in)."""
+    never mixed in; a key of ``LATE_KEYS`` at its default, which reproduces the runs before it, does not)."""
     return _digest({k: v for k, v in settings.items() if k not in NOT_HASHED})
 
 
@@ -264,12 +267,10 @@ def estimate_compress_steps(settings: dict, phi_max: float) -> float:
     2 beta c_s,eff(phi)/L) (stages.Compress). The start phi_a ~ 0.0085 (N/1024)^-0.58 at the first image
     contact (0.003 (N/1024)^-0.58 for the isolated cube); seeds scatter x0.5-2 around it (measured for
     seeds 1-5 at N = 256, 1024, 4096)."""
-    from ..physics import sound_speed_eq10
-
     cfg = _cfg(settings, phi_init=phi_max)
     model = cfg.model()
-    dt, tc = model.default_dt(), model.constants.collision_time
-    k = float(sound_speed_eq10(model.material, 1.0))
+    dt, tc = model.default_dt(), model.collision_time()
+    k = float(model.network_sound_speed(1.0))  # c_s,eff = k phi
     start = getattr(cfg, "compression_start", "isolated")
     phi_a = (0.0085 if start == "first_contact" else 0.003) * (cfg.n / 1024) ** -0.58
     if phi_max <= phi_a:

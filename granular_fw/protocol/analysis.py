@@ -1,0 +1,105 @@
+"""The tensile strength from the stretch's stress windows: the peak, windows merged to <= 10 % change of phi
+(T19 section 2.5), and the results dictionary of a run (``run_tensile`` returns it, the H5MD file and the
+JSON carry it). The reference lines come from the contact law (``tensile_strength_prediction``: T19 Eq. 33
+for JKR-DT; a law without one gives None, and the results then carry no ratio)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .stages import Compress, Relax
+
+
+def coarsen_windows(px, phi, counts, phi_start, max_phi_change=0.1):
+    """Merge consecutive stress windows into the longest fixed-size groups within which phi changes by at
+    most ``max_phi_change`` (relative), as T19 Fig. 3 (right) does with 2e5-step windows. Returns
+    (group means of P_x weighted by steps, group mean phi, windows per group)."""
+    px, phi, counts = (np.asarray(a, float) for a in (px, phi, counts))
+    if len(px) == 0:
+        return px, phi, 0
+    edges = np.concatenate([[phi_start], phi])
+    k = 1
+    while k < len(px) and abs(edges[k + 1] - edges[0]) / edges[0] <= max_phi_change:
+        k += 1
+    m = len(px) // k
+    if m == 0:
+        return px[:0], phi[:0], k
+    w = counts[:m * k].reshape(m, k)
+    pm = (px[:m * k].reshape(m, k) * w).sum(1) / w.sum(1)
+    return pm, phi[:m * k].reshape(m, k).mean(1), k
+
+
+def stretch_slice(vs, context, idx_stretch):
+    """The virial records and the selection of the windows that end after stage ``idx_stretch`` began."""
+    r = vs.as_arrays()
+    s0 = context["stage_steps"].get(idx_stretch)
+    sel = r["step"] > s0 if s0 is not None else np.zeros(len(r["step"]), bool)
+    return r, sel
+
+
+def stretch_series(vs, context, stretch):
+    """The stretch's windows: (records, its full windows, those past the start transient)."""
+    r, sel = stretch_slice(vs, context, max(context["stage_steps"]))
+    full = sel & (r["window_steps"] == stretch.grid)
+    return r, full, full & (r["filling_factor"] <= stretch.transient_phi_ratio * stretch.phi_init)
+
+
+def _prediction(value):
+    return None if value is None else float(value)
+
+
+def results(cfg, sim, stages, context, wall) -> dict:
+    """The results of a finished run (the stretch is ``stages[-1]``, its windows in ``context["virial"]``)."""
+    stretch = stages[-1]
+    idx = max(context["stage_steps"])
+    r, full, counting = stretch_series(context["virial"], context, stretch)
+    if not counting.any():
+        raise RuntimeError(f"the stretch ended ({stretch.stop_reason}) before any full stress window below "
+                           f"{stretch.transient_phi_ratio} phi_init: no tensile strength measured")
+    px = r["tensile_stress"][counting]
+    phi = r["filling_factor"][counting]
+    k = int(np.argmax(px))
+    pmax = float(px[k])
+    model = sim.model
+    pred = _prediction(model.tensile_strength_prediction(stretch.phi_init))
+    pc, phic, kc = coarsen_windows(r["tensile_stress"][full], r["filling_factor"][full], r["window_steps"][full],
+                                   stretch.phi_init)
+    okc = phic <= stretch.transient_phi_ratio * stretch.phi_init
+    kk = int(np.flatnonzero(okc)[np.argmax(pc[okc])]) if okc.any() else -1
+    window = int(stretch.grid)
+    comp = next((s for s in stages if isinstance(s, Compress)), None)
+    relax = next((s for s in stages if isinstance(s, Relax)), None)
+    return {
+        "phi_init": float(stretch.phi_init),
+        "tensile_strength_Pa": pmax,
+        "phi_at_peak": float(phi[k]),
+        "phi_at_peak_over_phi_init": float(phi[k] / stretch.phi_init),
+        # the law's closed-form strengths (JKR-DT: T19 Eq. 33 and Eq. 9); None where it has none
+        "eq33_prediction_Pa": pred,
+        "ratio_to_eq33": pmax / pred if pred is not None else None,
+        "compressive_strength_eq9_Pa": _prediction(model.compressive_strength_prediction(stretch.phi_init)),
+        # the same with windows merged up to a 10 % change of phi (T19 Fig. 3 right)
+        "tensile_strength_coarse_Pa": float(pc[kk]) if kk >= 0 else math.nan,
+        "phi_at_peak_coarse_over_phi_init": float(phic[kk] / stretch.phi_init) if kk >= 0 else math.nan,
+        "coarse_window_steps": int(kc * window),
+        "window_steps": window,
+        # what was run: the stretch speed against c_s,eff (T19 Eq. 10), the compression against its cap
+        "boundary_speed_m_s": float(stretch.boundary_speed),
+        "sound_speed_m_s": float(stretch.boundary_speed / stretch.speed_ratio),
+        "boundary_speed_over_sound_speed": float(stretch.speed_ratio),
+        "quasi_static": bool(stretch.quasi_static),
+        "stop_reason": stretch.stop_reason,
+        "compression_rate_Cv": float(cfg.compression_rate),
+        "compression_speed_cap": float(cfg.max_speed_ratio),
+        "compression_max_face_over_sound_speed": float(comp.max_face_ratio) if comp is not None else math.nan,
+        "relax_steps": int(relax.steps) if relax is not None else 0,
+        "steps": int(sim.step),
+        "stretch_steps": int(sim.step - context["stage_steps"][idx]),
+        "particle_steps": int(sim.step) * sim.n,
+        "wall_time_s": wall,
+        "contacts_end": int(len(sim.contacts())),
+        "effects": ", ".join(sorted(sim.effects)),
+        "contact_model": cfg.contact_model,
+    }

@@ -1,0 +1,180 @@
+"""``TensileConfig``: the settings of one tensile-strength run (``granular-fw tensile``), and what follows
+from them before the first step: the contact law, v_b, the stress window, the relax length, the box edge.
+
+Every time and speed scale comes from the contact law's protocol API (``ContactModel.collision_time``,
+``network_sound_speed``), so any registered law runs the job (``contact_model``, ``--model``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+
+import attrs
+
+from ..materials import material as _material
+from .scene import COMPRESSION_STARTS
+
+#: keys added after runs were named by their digest: left out of it at these defaults, so a checkpoint of an
+#: older run of the same settings still resumes
+LATE_KEYS = {"contact_model": "jkr_dt", "model_options": {}}
+
+
+def _in(lo, hi, what, unit="", open_lo=True):
+    def check(instance, attribute, value):
+        ok = (value > lo if open_lo else value >= lo) and value < hi and math.isfinite(value)
+        if not ok:
+            raise ValueError(f"{attribute.name} ({what}) must lie in {'(' if open_lo else '['}{lo}, {hi}) {unit}, got {value!r}")
+    return check
+
+
+def _pow2(instance, attribute, value):
+    if not (isinstance(value, int) and value >= 16 and value & (value - 1) == 0):
+        raise ValueError(f"n must be a power of two >= 16 (hierarchical BCCA), got {value!r}")
+
+
+def contact_model_class(name: str):
+    """The contact law registered as ``name`` (``granular-fw plugins`` lists them)."""
+    from ..registry import get_class
+
+    try:
+        return get_class("contact_models", name)
+    except KeyError as err:
+        raise ValueError(f"contact_model (--model): {err.args[0]}") from None
+
+
+@attrs.frozen(kw_only=True)
+class TensileConfig:
+    """One tensile-strength run. SI units; defaults give the main job (~5-10 min on 2 cores)."""
+
+    material: str = attrs.field(default="ice")
+    # the contact law, by registry name: "jkr_dt" (T19's JKR + Dominik-Tielens, default), "dmt_mindlin", ...
+    contact_model: str = attrs.field(default="jkr_dt")
+    # the law's own fields other than material and k_n, e.g. {"friction_coefficient": 0.5} for dmt_mindlin
+    model_options: dict = attrs.field(factory=dict, converter=dict, hash=False)
+    radius: float = attrs.field(default=0.1e-6, converter=float, validator=_in(0, 1e-3, "monomer radius r0", "m"))
+    surface_energy: float | None = None
+    critical_rolling_displacement: float | None = None
+    # k_n of T19 Eq. 5: a field of JKR-DT; a law without it takes its own damping (model_options)
+    damping_coefficient: float = attrs.field(default=0.01, converter=float, validator=_in(0, 10, "k_n", "", open_lo=False))
+    n: int = attrs.field(default=1024, validator=_pow2)
+    # T19's fiducial phi_init
+    phi_init: float = attrs.field(default=0.1, converter=float, validator=_in(0, 0.6, "phi_init"))
+    # v_b: None = boundary_speed_ratio x c_s,eff(phi_init) of the law (JKR-DT: T19 Eq. 10 of this material,
+    # r0, gamma and xi_crit); 0.2 gives the same P_max as 0.1 (docs/tensile.md, "Defaults that follow the physics")
+    boundary_speed: float | None = attrs.field(
+        default=None, converter=attrs.converters.optional(float), validator=attrs.validators.optional(_in(0, 100, "v_b", "m/s")))
+    boundary_speed_ratio: float = attrs.field(default=0.2, converter=float, validator=_in(0, 1, "v_b / c_s,eff"))
+    allow_dynamic: bool = attrs.field(default=False, converter=bool)  # permit v_b >= c_s,eff
+    compression_rate: float = attrs.field(default=1e-4, converter=float, validator=_in(0, 1e-2, "C_v"))
+    # the compression face speed stays below max_speed_ratio x c_s,eff(phi) at the current phi
+    max_speed_ratio: float = attrs.field(default=1.0, converter=float, validator=_in(0, 10, "beta"))
+    # "first_contact": start at the smallest cube where no periodic image interacts yet (scene.py)
+    compression_start: str = attrs.field(default="first_contact")
+    # steps at fixed box between compression and stretch; None: half a sound crossing L0 / (2 c_s,eff),
+    # rounded up to whole stress windows, so the stretch starts from a settled state
+    relax_steps: int | None = None
+    window: int | None = None
+    seed: int = 1
+    threads: int | None = None
+    frames: int = 20
+    initial_state: str | None = None  # a compressed state from ``run_compress(..., states_dir=...)``
+
+    @material.validator
+    def _m(self, attribute, value):
+        _material(value)
+
+    @contact_model.validator
+    def _cm(self, attribute, value):
+        contact_model_class(value)
+
+    @compression_start.validator
+    def _cs(self, attribute, value):
+        if value not in COMPRESSION_STARTS:
+            raise ValueError(f"compression_start must be one of {COMPRESSION_STARTS}, got {value!r}")
+
+    def model(self):
+        """The contact law of this run: ``contact_model`` with the material (and its overrides), k_n where
+        the law has it, and ``model_options``."""
+        cls = contact_model_class(self.contact_model)
+        fields = attrs.fields_dict(cls) if attrs.has(cls) else {}
+        over = {"radius": self.radius}
+        if self.surface_energy is not None:
+            over["surface_energy"] = self.surface_energy
+        if self.critical_rolling_displacement is not None:
+            over["critical_rolling_displacement"] = self.critical_rolling_displacement
+        kw = {"material": _material(self.material, **over)} if "material" in fields else {}
+        if "damping_coefficient" in fields:
+            kw["damping_coefficient"] = self.damping_coefficient
+        elif self.damping_coefficient != attrs.fields(TensileConfig).damping_coefficient.default:
+            raise ValueError(f"damping_coefficient (k_n, T19 Eq. 5) is not a setting of {cls.__name__}; "
+                             f"give its own fields in model_options: {sorted(f for f in fields if f != 'material')}")
+        try:
+            return cls(**kw, **self.model_options)
+        except TypeError as err:
+            raise ValueError(f"model_options {self.model_options} for {cls.__name__}: {err}") from None
+
+    def sound_speed(self, phi_init: float | None = None) -> float:
+        """c_s,eff(phi_init) of this run's law (``network_sound_speed``; JKR-DT: T19 Eq. 10) [m/s]."""
+        return float(self.model().network_sound_speed(self.phi_init if phi_init is None else phi_init))
+
+    def resolved_boundary_speed(self, phi_init: float | None = None) -> float:
+        """v_b [m/s]: the given one, or boundary_speed_ratio x c_s,eff(phi_init)."""
+        if self.boundary_speed is not None:
+            return float(self.boundary_speed)
+        return self.boundary_speed_ratio * self.sound_speed(phi_init)
+
+    def stress_window(self, dt: float, phi_init: float | None = None) -> int:
+        """Steps per averaging window: 10^4 (T19 Fig. 3 left) or fewer, so that phi changes by at most
+        10 % within a window while stretching (T19 section 2.5)."""
+        if self.window is not None:
+            return int(self.window)
+        n_phi = 0.1 * self.box_edge(phi_init) / (2.0 * self.resolved_boundary_speed(phi_init) * dt)
+        return int(max(100, min(10_000, 100 * math.floor(n_phi / 100))))
+
+    def relax_length(self, dt: float, window: int, phi_init: float | None = None) -> int:
+        """Relax steps: the given number, or half a sound crossing L0 / (2 c_s,eff) in whole windows."""
+        if self.relax_steps is not None:
+            return int(self.relax_steps)
+        n = self.box_edge(phi_init) / (2.0 * self.sound_speed(phi_init) * dt)
+        return int(window * max(1, math.ceil(n / window)))
+
+    def check(self, phi_init: float | None = None) -> float:
+        """Refuse settings before the first step (v_b >= c_s,eff without allow_dynamic); warn when the
+        stretch is not quasi-static. Returns v_b / c_s,eff."""
+        from .stages import check_boundary_speed
+
+        phi = self.phi_init if phi_init is None else phi_init
+        if self.relax_steps is not None and not (isinstance(self.relax_steps, int) and self.relax_steps >= 0):
+            raise ValueError(f"relax_steps must be an integer >= 0 (or None for auto), got {self.relax_steps!r}")
+        if self.window is not None and not (isinstance(self.window, int) and self.window >= 1):
+            raise ValueError(f"window must be an integer >= 1 [steps] (or None for auto), got {self.window!r}")
+        return check_boundary_speed(self.resolved_boundary_speed(phi), self.sound_speed(phi), phi, self.allow_dynamic)
+
+    def box_edge(self, phi_init: float | None = None) -> float:
+        phi = self.phi_init if phi_init is None else phi_init
+        return (self.n * 4.0 / 3.0 * math.pi * self.radius**3 / phi) ** (1.0 / 3.0)
+
+    def digest(self) -> str:
+        d = attrs.asdict(self)
+        d.pop("threads")
+        for key, default in LATE_KEYS.items():
+            if d[key] == default:
+                d.pop(key)
+        return hashlib.sha1(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+    @classmethod
+    def from_toml(cls, path, **overrides):
+        from ..preflight import load_toml
+
+        data = load_toml(path, what="--config")
+        return cls.from_mapping({**data, **{k: v for k, v in overrides.items() if v is not None}})
+
+    @classmethod
+    def from_mapping(cls, data):
+        names = {a.name for a in attrs.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"unknown configuration key(s) {unknown}; allowed: {sorted(names)}")
+        return cls(**data)
