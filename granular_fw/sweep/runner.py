@@ -92,10 +92,11 @@ def compress_task(out, sh, settings, targets, meta):
     t0 = time.perf_counter()
     sdir = os.path.join(out, "states", sh)
     try:
-        from ..protocol.tensile import TensileConfig, run_compress
+        from ..protocol.tensile import run_compress
+        from .grid import make_config
 
         os.makedirs(sdir, exist_ok=True)
-        cfg = TensileConfig.from_mapping({**settings, "phi_init": max(targets), "threads": 1})
+        cfg = make_config({**settings, "phi_init": max(targets), "threads": 1})
         with _captured(os.path.join(sdir, "compress.log")) as (log, caught):
             res = run_compress(cfg, sorted(targets), out=os.path.join(sdir, "compress.h5"), log_stream=log,
                                states_dir=sdir)
@@ -119,9 +120,10 @@ def stretch_task(out, h, sh, settings, state_file, checkpoint_every, h5md, meta)
     worker_init()
     t0 = time.perf_counter()
     try:
-        from ..protocol.tensile import TensileConfig, run_tensile
+        from ..protocol.tensile import run_tensile
+        from .grid import make_config
 
-        cfg = TensileConfig.from_mapping({**settings, "threads": 1, "initial_state": state_file})
+        cfg = make_config({**settings, "threads": 1, "initial_state": state_file})
         work = os.path.join(out, "work", h + ".h5")
         kw = dict(out=work, checkpoint_every=checkpoint_every, resume=True, plots=False)
         with _captured(os.path.join(out, "logs", h + ".log")) as (log, caught):
