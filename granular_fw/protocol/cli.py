@@ -66,7 +66,12 @@ def _config(args):
         val = getattr(args, key)
         if val is not None:
             given[key] = _length(val) if typ == "length" else _key_values(val) if typ == "keyvalue" else val
-    cfg = TensileConfig.from_toml(args.config, **given) if args.config else TensileConfig.from_mapping(given)
+    if getattr(args, "accuracy", None):  # a preset (granular_fw/protocol/presets.py), then the TOML, then flags
+        from .presets import config_from
+
+        cfg = config_from(args.accuracy, args.config, given)
+    else:
+        cfg = TensileConfig.from_toml(args.config, **given) if args.config else TensileConfig.from_mapping(given)
     if cfg.initial_state:
         from ..preflight import check_h5_file
 
@@ -106,6 +111,12 @@ def _cmd_tensile(args):
     _check_outputs(args, checkpoint=True)
     cfg = _config(args)
     cfg.check()  # refuse a dynamic stretch before building anything
+    if args.accuracy:  # predicted wall time and P_max band, from docs/accuracy.md's study
+        from .presets import announce
+
+        announce(cfg, calibrate_now=not args.no_calibration)
+        if args.predict_only:
+            return 0
     print(f"stretching at v_b = {cfg.resolved_boundary_speed():.4g} m/s = "
           f"{cfg.resolved_boundary_speed() / cfg.sound_speed():.3g} c_s,eff(phi_init = {cfg.phi_init:g}) = "
           f"{cfg.sound_speed():.4g} m/s ({'given' if cfg.boundary_speed is not None else 'default ratio'})",
@@ -156,6 +167,16 @@ def _cmd_compress(args):
     return 0
 
 
+def _preset_name(text):
+    import argparse
+
+    from .presets import PRESETS, unknown_preset_message
+
+    if text not in PRESETS:
+        raise argparse.ArgumentTypeError(unknown_preset_message(text))
+    return text
+
+
 def register(sub):
     sp = sub.add_parser("tensile", help="BCCA -> compression -> stretching: the tensile strength (main job)")
     _add_options(sp)
@@ -163,6 +184,12 @@ def register(sub):
     sp.add_argument("--checkpoint-every", type=int, default=None, help="checkpoint interval [steps]")
     sp.add_argument("--fresh", action="store_true", help="ignore an existing checkpoint")
     sp.add_argument("--json", help="also write the results as JSON")
+    sp.add_argument("--accuracy", type=_preset_name, default=None, metavar="{draft,standard,paper}",
+                    help="accuracy preset: dt, v_b, N, windows and compression cap from docs/accuracy.md (flags and "
+                    "--config keys override it); prints the predicted wall time and P_max band first")
+    sp.add_argument("--predict-only", action="store_true", help="with --accuracy: print the prediction and stop")
+    sp.add_argument("--no-calibration", action="store_true",
+                    help="with --accuracy: predict from the study's speed, without timing this machine first")
     sp.set_defaults(func=_cmd_tensile)
     sp = sub.add_parser("compress", help="static compression only: P(phi) with Eq. 9")
     _add_options(sp)

@@ -20,6 +20,8 @@ import tomllib
 import attrs
 
 from ..protocol.config import LATE_KEYS
+from ..protocol.presets import AccuracyConfig
+from ..protocol.presets import config as preset_config
 from ..protocol.tensile import TensileConfig
 
 # the keys that act only after the compression; every other key (physics, N, seed, compression settings,
@@ -35,6 +37,9 @@ MANAGED = {"seed": "give the seeds as `seeds = [...]`",
 NOT_HASHED = ("threads", "initial_state", "frames")
 SWEEP_OPTIONS = {"checkpoint_every": int, "description": str}
 LENGTH_KEYS = ("radius", "critical_rolling_displacement")
+# keys of protocol.presets.AccuracyConfig: `accuracy = "draft"` takes a preset's settings (the grid's own keys
+# override them), `dt_over_tc` the time step; a run that names neither is a plain TensileConfig (same hash as before)
+PRESET_KEYS = ("accuracy", "dt_over_tc")
 NS_PER_PARTICLE_STEP = 250e-9  # one thread, N = 1024, shared cores (docs/performance.md: 150-250 ns)
 
 
@@ -43,7 +48,15 @@ class GridError(ValueError):
 
 
 def config_keys() -> list[str]:
-    return [a.name for a in attrs.fields(TensileConfig)]
+    return [a.name for a in attrs.fields(TensileConfig)] + [k for k in PRESET_KEYS if k not in attrs.fields_dict(TensileConfig)]
+
+
+def make_config(mapping: dict):
+    """The run's config from resolved settings: an AccuracyConfig when they carry a preset key, else a
+    TensileConfig (what the sweep workers build)."""
+    if any(k in mapping for k in PRESET_KEYS):
+        return AccuracyConfig.from_mapping(mapping)
+    return TensileConfig.from_mapping(mapping)
 
 
 def allowed_keys() -> list[str]:
@@ -66,7 +79,7 @@ def _length(text: str) -> float:
     return parse_length(t)
 
 
-_DEFAULTS = {a.name: a.default for a in attrs.fields(TensileConfig)}
+_DEFAULTS = {a.name: a.default for a in attrs.fields(AccuracyConfig)}
 
 
 def _coerce(key, value, where):
@@ -184,7 +197,10 @@ def expand(data: dict, quick: bool = False) -> list[dict]:
 def run_settings(partial: dict, where: str = "run") -> dict:
     """The frozen settings of a run: every TensileConfig key resolved (defaults filled, types converted)."""
     try:
-        cfg = TensileConfig.from_mapping({**partial, "threads": 1})
+        if any(k in partial for k in PRESET_KEYS):  # the preset's settings, then the grid's keys
+            cfg = preset_config(None, **{**partial, "threads": 1})
+        else:
+            cfg = TensileConfig.from_mapping({**partial, "threads": 1})
     except (ValueError, TypeError) as exc:
         raise GridError(f"{where}: settings {partial}: {exc}") from None
     d = attrs.asdict(cfg)
@@ -259,7 +275,7 @@ def find_grid(path) -> str:
 # --- cost model (for --dry-run and the ETA): particle-steps of the compression and of a stretch ---
 
 def _cfg(settings, **over):
-    return TensileConfig.from_mapping({k: v for k, v in {**settings, **over}.items() if k in config_keys()})
+    return make_config({k: v for k, v in {**settings, **over}.items() if k in config_keys()})
 
 
 def estimate_compress_steps(settings: dict, phi_max: float) -> float:
