@@ -209,16 +209,13 @@ def start_filling_factor(cfg) -> float:
 def compression_steps(cfg, phi_start: float, grid: int = 100) -> int:
     """Steps of the Compress stage from ``phi_start`` to phi_init: dlnL/dt = -min(C_v/t_c,
     2 beta c_s,eff(phi)/L), the rate re-set every ``grid`` steps as the stage does."""
-    from ..physics import sound_speed_eq10
-
     model = cfg.model()
-    dt, tc = model.default_dt(), model.constants.collision_time
-    k = float(sound_speed_eq10(model.material, 1.0))  # c_s,eff = k phi
+    dt, tc = model.default_dt(), model.collision_time()
     v0 = cfg.n * 4.0 / 3.0 * math.pi * cfg.radius**3
     phi, steps = float(phi_start), 0
     while phi < cfg.phi_init:
         L = (v0 / phi) ** (1.0 / 3.0)
-        rate = min(cfg.compression_rate / tc, 2.0 * cfg.max_speed_ratio * k * phi / L)
+        rate = min(cfg.compression_rate / tc, 2.0 * cfg.max_speed_ratio * float(model.network_sound_speed(phi)) / L)
         phi *= math.exp(3.0 * rate * grid * dt)
         steps += grid
         if steps > 10**10:
@@ -302,10 +299,11 @@ def predict(cfg, calibrate_now: bool | dict = False, study=None) -> dict:
 def pmax_band(cfg, study=None) -> dict:
     """The expected P_max of ``cfg``: Eq. 33 x the study's mean ratio for its preset (or the baseline at the
     nearest N) with the 95 % prediction interval over the study's seeds, and the numerical error."""
-    from ..physics import tensile_strength_eq33
-
     study = load_study() if study is None else study
-    eq33 = float(tensile_strength_eq33(cfg.model().material, cfg.phi_init))
+    eq33 = cfg.model().tensile_strength_prediction(cfg.phi_init)
+    if eq33 is None:
+        return {"eq33_Pa": None, "band_source": "this contact law has no Eq. 33: no P_max band"}
+    eq33 = float(eq33)
     name = getattr(cfg, "accuracy", None)
     entry = study.get("presets", {}).get(name) if name else None
     source = f"preset {name!r}"
@@ -348,7 +346,8 @@ def format_prediction(p: dict) -> str:
             f"{100 * p['seed_scatter']:.0f} %)"
             + (f"; numerical error against the converged settings, same seeds: {100 * ne:.0f} %" if ne is not None else ""))
     else:
-        lines.append(f"  P_max: no study numbers for this N ({p['band_source']}); Eq. 33 gives {p['eq33_Pa']:.3g} Pa")
+        lines.append(f"  P_max: no band ({p['band_source']})"
+                     + (f"; Eq. 33 gives {p['eq33_Pa']:.3g} Pa" if p.get("eq33_Pa") is not None else ""))
     return "\n".join(lines)
 
 
