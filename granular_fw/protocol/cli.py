@@ -23,6 +23,8 @@ OPTIONS = [
     ("--allow-dynamic", "allow_dynamic", "flag", "permit v_b >= c_s,eff (the run then measures inertia, not strength)"),
     ("--compression-rate", "compression_rate", float, "compression rate C_v (dL/dt = -C_v L / t_c)"),
     ("--max-speed-ratio", "max_speed_ratio", float, "cap on the compression face speed in units of c_s,eff"),
+    ("--spanning-speed-ratio", "spanning_speed_ratio", float,
+     "cap on the compression face speed, in units of c_s,eff, once the network spans the box"),
     ("--compression-start", "compression_start", str, "first_contact (default: the smallest cube where no "
      "periodic image interacts yet) or isolated (the loose cube of model_spec F.3)"),
     ("--seed", "seed", int, "BCCA seed"),

@@ -70,6 +70,10 @@ class TensileConfig:
     compression_rate: float = attrs.field(default=1e-4, converter=float, validator=_in(0, 1e-2, "C_v"))
     # the compression face speed stays below max_speed_ratio x c_s,eff(phi) at the current phi
     max_speed_ratio: float = attrs.field(default=1.0, converter=float, validator=_in(0, 10, "beta"))
+    # ... and below spanning_speed_ratio x c_s,eff(phi) once the network spans the box (None: beta throughout)
+    spanning_speed_ratio: float | None = attrs.field(
+        default=None, converter=attrs.converters.optional(float),
+        validator=attrs.validators.optional(_in(0, 10, "beta_s (spanning_speed_ratio)")))
     # "first_contact": start at the smallest cube where no periodic image interacts yet (scene.py)
     compression_start: str = attrs.field(default="first_contact")
     # steps at fixed box between compression and stretch; None: half a sound crossing L0 / (2 c_s,eff),

@@ -49,9 +49,16 @@ def write_state(sim, cfg: TensileConfig, path: str, phi_target: float) -> None:
             "kind": "compressed_state", "phi_target": float(phi_target), "phi": float(sim.filling_factor()),
             "config": json.dumps(_state_config(cfg)), "seed": int(cfg.seed),
             "compression_rate": float(cfg.compression_rate), "max_speed_ratio": float(cfg.max_speed_ratio),
+            "spanning_speed_ratio": -1.0 if cfg.spanning_speed_ratio is None else float(cfg.spanning_speed_ratio),
             "compression_start": cfg.compression_start, "step": int(sim.step)})
     finally:
         sim.box[6:15] = rates
+
+
+def _optional_ratio(value):
+    """A cap stored in HDF5 attributes (-1: none)."""
+    value = float(value)
+    return None if value < 0 else value
 
 
 def read_state_info(path: str, cfg: TensileConfig | None = None) -> dict:
@@ -122,6 +129,7 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5md", checkpoint_every:
         cfg = attrs.evolve(cfg, seed=int(state["seed"]), phi_init=float(state["phi_target"]),
                            compression_rate=float(state["compression_rate"]),
                            max_speed_ratio=float(state["max_speed_ratio"]),
+                           spanning_speed_ratio=_optional_ratio(state.get("spanning_speed_ratio", -1.0)),
                            compression_start=str(state.get("compression_start", "isolated")))
     phi_s = None if state is None else float(state["phi"])
     cfg.check(phi_s)  # refuses v_b >= c_s,eff before any step
@@ -140,7 +148,8 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5md", checkpoint_every:
                               for k, v in scene.items()})
     stages = []
     if state is None:
-        stages.append(Compress(targets=(cfg.phi_init,), rate=cfg.compression_rate, max_speed_ratio=cfg.max_speed_ratio))
+        stages.append(Compress(targets=(cfg.phi_init,), rate=cfg.compression_rate, max_speed_ratio=cfg.max_speed_ratio,
+                               spanning_speed_ratio=cfg.spanning_speed_ratio))
     else:
         sim.restore(cfg.initial_state)
         sim.take_window()  # discard the compression's partial stress window
@@ -221,7 +230,8 @@ def run_compress(cfg: TensileConfig, targets, out="compress.h5", log_stream=None
     log = ThermoLog(every=window, stream=log_stream, label="compress")
     writer = H5MDWriter(out, every=10**9, energies=False, flush_every=10**9)
     sim = build_simulation(cfg, [vs, led, writer, log])
-    stage = Compress(targets=tuple(targets), rate=cfg.compression_rate, max_speed_ratio=cfg.max_speed_ratio)
+    stage = Compress(targets=tuple(targets), rate=cfg.compression_rate, max_speed_ratio=cfg.max_speed_ratio,
+                     spanning_speed_ratio=cfg.spanning_speed_ratio)
     context = {"virial": vs}
     states = {}
     if states_dir is not None:

@@ -36,7 +36,10 @@ class Compress(Protocol):
     """Static isotropic compression: all three periodic edges shrink at the strain rate
     dL/dt = -min(C_v / t_c, 2 beta c_s,eff(phi) / L) L, t_c and c_s,eff the contact law's
     (``collision_time``, ``network_sound_speed``) (Kataoka et al. 2013b use a constant C_v; the
-    optional sound-speed cap keeps the face speed |dL/dt|/2 below beta c_s,eff). At every target
+    optional sound-speed cap keeps the face speed |dL/dt|/2 below beta c_s,eff). ``spanning_speed_ratio``
+    beta_s lowers the cap to min(beta, beta_s) once the contact network spans the box along all three
+    axes: c_s,eff is the sound speed of a spanning network, so only then can the faces outrun the
+    network's response; before it the shrinking box only brings periodic images closer. At every target
     filling factor the full state is snapshotted (``context["snapshot"](sim, phi)``), so one compression
     serves a whole phi_init sweep. Stops at the largest target."""
 
@@ -44,12 +47,17 @@ class Compress(Protocol):
     targets: tuple = attrs.field(converter=lambda t: tuple(sorted(float(x) for x in np.atleast_1d(t))))
     rate: float = attrs.field(default=1e-5, converter=float)  # C_v
     max_speed_ratio: float | None = 1.0  # beta; None: constant C_v
+    spanning_speed_ratio: float | None = None  # beta_s, the cap once the network spans; None: beta throughout
     grid: int = attrs.field(default=100, validator=_pos_int)
     reached: list = attrs.field(factory=list)
     start_step: int = 0
     #: the largest face speed |dL/dt|/2 over c_s,eff(phi) seen at any update (the cap is max_speed_ratio)
     max_face_ratio: float = 0.0
     _phi_start: float = attrs.field(default=0.0, alias="_phi_start")
+    #: the filling factor at which the network was first seen spanning the box (0: not yet)
+    spanning_phi: float = 0.0
+    #: the largest face speed over c_s,eff(phi) at an update where the network spans the box
+    max_face_ratio_spanning: float = 0.0
 
     @targets.validator
     def _t(self, attribute, value):
@@ -64,10 +72,25 @@ class Compress(Protocol):
     def _strain_rate(self, sim):
         tc = sim.model.collision_time()
         rate = self.rate / tc
-        if self.max_speed_ratio is not None:
+        beta = self.max_speed_ratio
+        if self.spanning_speed_ratio is not None and self.spanning_phi > 0:
+            beta = self.spanning_speed_ratio if beta is None else min(beta, self.spanning_speed_ratio)
+        if beta is not None:
             cs = float(sim.model.network_sound_speed(sim.filling_factor()))
-            rate = min(rate, 2.0 * self.max_speed_ratio * cs / sim.box[0])
+            rate = min(rate, 2.0 * beta * cs / sim.box[0])
         return rate
+
+    def _check_spanning(self, sim):
+        """Record the first update at which the contact network spans the box (a graph search,
+        ~0.5 ms at N = 1024; run on the stage grid only until it first succeeds)."""
+        if self.spanning_phi > 0:
+            return True
+        from ..aggregates import percolates
+
+        if percolates(sim.x, sim.contacts(), sim.box[0:3].copy()):
+            self.spanning_phi = float(sim.filling_factor())
+            return True
+        return False
 
     def start(self, sim, context):
         if not all(sim.periodic):
@@ -79,22 +102,25 @@ class Compress(Protocol):
         self.update(sim, context)
 
     def update(self, sim, context):
+        if self.spanning_speed_ratio is not None:
+            self._check_spanning(sim)
         r = -self._strain_rate(sim)
         _set_rates(sim, strain=(r, r, r))
         cs = float(sim.model.network_sound_speed(sim.filling_factor()))
         face = 0.5 * abs(r) * sim.box[0]
         self.max_face_ratio = max(self.max_face_ratio, face / cs)
+        if self.spanning_phi > 0:
+            self.max_face_ratio_spanning = max(self.max_face_ratio_spanning, face / cs)
         # c_s,eff describes a network that spans the box; before the aggregate touches its images
         # there is nothing to propagate sound across, so only then is a fast face a problem
-        if face > 0.3 * cs and not context.get("_warned_compress"):
-            from ..aggregates import percolates
-
-            if percolates(sim.x, sim.contacts(), sim.box[0:3].copy()):
+        # (the relative margin: a face at exactly a 0.3 cap differs from 0.3 c_s,eff in the last bits)
+        if face > 0.3 * cs * (1.0 + 1e-9) and not context.get("_warned_compress"):
+            if self._check_spanning(sim):
                 context["_warned_compress"] = True
                 warnings.warn(
                     f"compression face speed {face:.3g} m/s exceeds 0.3 c_s,eff = {0.3 * cs:.3g} m/s at phi = "
                     f"{sim.filling_factor():.3g} with a spanning network: the compression is not static "
-                    f"(lower the rate C_v or the cap max_speed_ratio)", PhysicsWarning, stacklevel=2)
+                    f"(lower the rate C_v, the cap max_speed_ratio or spanning_speed_ratio)", PhysicsWarning, stacklevel=2)
 
     def progress(self, sim):
         """('compress: phi now -> target', fraction of ln phi covered)."""
@@ -119,13 +145,16 @@ class Compress(Protocol):
 
     def state_dict(self):
         return {"reached": list(self.reached), "start_step": self.start_step, "max_face_ratio": self.max_face_ratio,
-                "phi_start": self._phi_start}
+                "phi_start": self._phi_start, "spanning_phi": self.spanning_phi,
+                "max_face_ratio_spanning": self.max_face_ratio_spanning}
 
     def load_state_dict(self, state):
         self.reached = list(state.get("reached", []))
         self.start_step = int(state.get("start_step", 0))
         self.max_face_ratio = float(state.get("max_face_ratio", 0.0))
         self._phi_start = float(state.get("phi_start", 0.0))
+        self.spanning_phi = float(state.get("spanning_phi", 0.0))
+        self.max_face_ratio_spanning = float(state.get("max_face_ratio_spanning", 0.0))
 
 
 @attrs.define

@@ -1,0 +1,71 @@
+"""The compression's sound-speed cap once the network spans the box (issue 11: a quasi-static default
+compression). Before the aggregate spans the box the shrinking cube only brings periodic images
+closer, so the face may move fast; from the first spanning update on, the face stays below
+beta_s c_s,eff(phi), and the run raises no 'not static' warning."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from granular_fw.aggregates import percolates
+from granular_fw.protocol.scene import build_simulation
+from granular_fw.protocol.stages import Compress, PhysicsWarning, run_stages
+from granular_fw.protocol.tensile import TensileConfig
+
+CFG = dict(n=256, phi_init=0.12, seed=2, window=1000)
+
+
+def _compress(spanning):
+    cfg = TensileConfig(**CFG, spanning_speed_ratio=spanning)
+    sim = build_simulation(cfg, [])
+    stage = Compress(targets=(cfg.phi_init,), rate=cfg.compression_rate, max_speed_ratio=cfg.max_speed_ratio,
+                     spanning_speed_ratio=cfg.spanning_speed_ratio)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        run_stages(sim, [stage], {})
+    return sim, stage, [w for w in caught if issubclass(w.category, PhysicsWarning)]
+
+
+@pytest.fixture(scope="module")
+def capped():
+    return _compress(0.3)
+
+
+@pytest.fixture(scope="module")
+def uncapped():
+    return _compress(None)
+
+
+def test_fast_face_after_spanning_warns(uncapped):
+    sim, stage, caught = uncapped
+    assert stage.spanning_phi > 0  # found by the warning's own check
+    assert stage.max_face_ratio_spanning > 0.3
+    assert any("not static" in str(w.message) for w in caught)
+
+
+def test_spanning_cap_holds_and_is_silent(capped, uncapped):
+    sim, stage, caught = capped
+    assert 0 < stage.spanning_phi < CFG["phi_init"]
+    assert percolates(sim.x, sim.contacts(), sim.box[0:3].copy())
+    # the cap binds: the face reaches 0.3 c_s,eff but never exceeds it (up to the last bits)
+    assert 0.25 < stage.max_face_ratio_spanning <= 0.3 * (1 + 1e-9)
+    assert not any("not static" in str(w.message) for w in caught)
+    # the same fast start as without the cap (the same beta before spanning), then a slower finish
+    assert stage.max_face_ratio == pytest.approx(uncapped[1].max_face_ratio, rel=1e-12)
+    assert sim.step > uncapped[0].step
+
+
+def test_spanning_cap_state_round_trip(capped):
+    stage = capped[1]
+    other = Compress(targets=stage.targets, spanning_speed_ratio=0.3)
+    other.load_state_dict(stage.state_dict())
+    assert other.spanning_phi == stage.spanning_phi
+    assert other.max_face_ratio_spanning == stage.max_face_ratio_spanning
+
+
+def test_spanning_cap_is_validated():
+    with pytest.raises(ValueError, match="spanning_speed_ratio"):
+        TensileConfig(spanning_speed_ratio=-0.1)
+    assert TensileConfig(spanning_speed_ratio=None).spanning_speed_ratio is None
+    assert np.isclose(TensileConfig(spanning_speed_ratio="0.3").spanning_speed_ratio, 0.3)
