@@ -42,6 +42,14 @@ ROWS = {
     "seed_3": {"seed": 3},
     "isolated_start_seed_2": {"compression_start": "isolated", "seed": 2},
     "isolated_start_seed_3": {"compression_start": "isolated", "seed": 3},
+    # gamma = 50 mJ m^-2 and silicate: seed scatter or a real shortfall?
+    "gamma_50mJ_seed_2": {"surface_energy": 0.05, "seed": 2},
+    "gamma_50mJ_seed_3": {"surface_energy": 0.05, "seed": 3},
+    "silicate_seed_2": {"material": "silicate", "radius": 0.6e-6, "seed": 2},
+    "silicate_seed_3": {"material": "silicate", "radius": 0.6e-6, "seed": 3},
+    # silicate's kinetic energy during the stretch is 10x ice's (relative to the work done): is the
+    # shortfall the weak normal damping k_n = 0.01?
+    "silicate_kn_0.1": {"material": "silicate", "radius": 0.6e-6, "damping_coefficient": 0.1},
 }
 
 PASS_RATIO = 1.5
