@@ -340,18 +340,15 @@ class Simulation:
         vir = self.accum[a:a + 9].reshape(3, 3)  # [a, b] = sum r_a f_b
         return (self.accum[kin:kin + 9].reshape(3, 3) + vir) / self.volume
 
-    def take_window(self) -> tuple[np.ndarray, int]:
-        """Mean pressure tensor [Pa] over the steps since the last call (each step divided by its own
-        volume), and the number of steps. Resets the running sums."""
+    def stress_totals(self) -> tuple[np.ndarray, int]:
+        """Running totals since the simulation was built: sum over steps of each step's pressure tensor
+        [Pa] (virial + kinetic, each step divided by its own volume), and the number of steps summed.
+        Never reset: an observer averages a window as the difference of two readings, so any number of
+        observers keep windows of their own and none changes engine state (HOOMD's rule)."""
         a = self.accum
-        cnt = int(a[builder.A_COUNT])
-        if cnt == 0:
-            return np.full((3, 3), np.nan), 0
         vir = a[builder.A_VIR:builder.A_VIR + 9].reshape(3, 3)
         kin = a[builder.A_KIN:builder.A_KIN + 9].reshape(3, 3)
-        mean = (vir + kin) / cnt
-        a[builder.A_VIR:builder.A_COUNT + 1] = 0.0
-        return mean, cnt
+        return vir + kin, int(a[builder.A_COUNT])
 
     def linear_momentum(self):
         return self.model.mass * self.v.sum(axis=0)

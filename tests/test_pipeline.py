@@ -318,3 +318,30 @@ def test_coarsen_windows():
     assert len(pm) == 6
     assert pm[0] == pytest.approx((0 * 100 + 1 * 300 + 2 * 100) / 500)
     assert pm[1] == pytest.approx(4.0) and phim[1] == pytest.approx(phi[3:6].mean())
+
+
+def test_virial_observers_own_their_windows():
+    """Two VirialStress observers with windows of 10 and 30 steps on one stretched, vibrating chain:
+    observing never changes the engine's totals (observers only read), and the 30-step means are the
+    averages of three 10-step means (to round-off: both are differences of the same running totals)."""
+    R0 = MODEL.radius
+    L = 12 * R0
+    rng = np.random.default_rng(5)
+    x = np.array([[0.0, 0, 0], [2 * R0 - MODEL.constants.delta0, 0, 0], [0, 2 * R0 - MODEL.constants.delta0, 0]])
+    v = rng.normal(size=x.shape) * 0.3
+    fine, coarse = VirialStress(every=10), VirialStress(every=30)
+    sim = gf.Simulation(x, velocities=v, model=MODEL, boundary=gf.MovingPeriodic((L, L, L), boundary_speed=0.5, axis=0),
+                        contacts=[(0, 1), (0, 2)], observers=[fine, coarse])
+    sim.run(90)
+    before = sim.accum.copy()
+    fine.observe(sim)  # an extra reading closes an empty window: no record, no engine change
+    assert np.array_equal(sim.accum, before)
+    assert len(fine.records["tensile_stress"]) == 9 and len(coarse.records["tensile_stress"]) == 3
+    f = np.asarray(fine.records["pressure_tensor"]).reshape(3, 3, 3, 3).mean(axis=1)
+    c = np.asarray(coarse.records["pressure_tensor"])
+    scale = np.abs(c).max()
+    assert scale > 0
+    np.testing.assert_allclose(f, c, rtol=0, atol=1e-12 * scale)
+    total, count = sim.stress_totals()
+    assert count == 90
+    np.testing.assert_allclose(total / count, c.mean(axis=0), rtol=0, atol=1e-12 * scale)

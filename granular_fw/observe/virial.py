@@ -33,13 +33,34 @@ class VirialStress(Observer):
     origin: int = 0
     records: dict = attrs.field(factory=dict)
     _last_phi: float = attrs.field(default=math.nan, alias="_last_phi")
+    # the engine's running stress totals at the start of this observer's window (Simulation.stress_totals)
+    _start_sum: np.ndarray = attrs.field(factory=lambda: np.zeros((3, 3)), alias="_start_sum")
+    _start_count: int = attrs.field(default=0, alias="_start_count")
 
     def attach(self, sim):
         if sim.step == 0 or math.isnan(self._last_phi):
             self._last_phi = sim.filling_factor() if all(sim.periodic) else math.nan
+            self.start_window(sim)
+
+    def start_window(self, sim):
+        """Start a window at the current step (e.g. after restoring a compressed state, whose running
+        totals belong to the compression)."""
+        total, count = sim.stress_totals()
+        self._start_sum = total.copy()
+        self._start_count = count
+
+    def take(self, sim):
+        """(mean pressure tensor [Pa] since the window started, steps in it), and start the next window.
+        Reads the engine's totals only."""
+        total, count = sim.stress_totals()
+        n = count - self._start_count
+        mean = (total - self._start_sum) / n if n > 0 else np.full((3, 3), np.nan)
+        self._start_sum = total.copy()
+        self._start_count = count
+        return mean, n
 
     def observe(self, sim):
-        mean, count = sim.take_window()
+        mean, count = self.take(sim)
         if count == 0:
             return
         phi = sim.filling_factor() if all(sim.periodic) else math.nan
@@ -62,10 +83,14 @@ class VirialStress(Observer):
         out = {k: np.asarray(v) for k, v in self.records.items()}
         out["_last_phi"] = np.asarray(self._last_phi)
         out["_origin"] = np.asarray(self.origin)
+        out["_start_sum"] = np.asarray(self._start_sum)
+        out["_start_count"] = np.asarray(self._start_count)
         return out
 
     def load_state_dict(self, state):
         state = dict(state)
         self._last_phi = float(state.pop("_last_phi", math.nan))
         self.origin = int(state.pop("_origin", 0))
+        self._start_sum = np.asarray(state.pop("_start_sum", np.zeros((3, 3))), dtype=float).reshape(3, 3).copy()
+        self._start_count = int(state.pop("_start_count", 0))
         self.records = {k: [np.asarray(x) if np.ndim(x) else x.item() if hasattr(x, "item") else x for x in np.asarray(v)] for k, v in state.items()}

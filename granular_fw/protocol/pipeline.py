@@ -152,7 +152,7 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5md", checkpoint_every:
                                spanning_speed_ratio=cfg.spanning_speed_ratio))
     else:
         sim.restore(cfg.initial_state)
-        sim.take_window()  # discard the compression's partial stress window
+        vs.start_window(sim)  # the restored totals belong to the compression
     relax = cfg.relax_length(dt, window, phi_s)
     if relax:
         stages.append(Relax(steps=relax, grid=window))
