@@ -286,7 +286,7 @@ def _adhesion_step(model, speed, dt, what, stacklevel=2):
 
 
 def check_boundary_speed(box_rates, model, dt) -> dict:
-    """Moving periodic images (``box_rates`` = dL/dt per axis [m/s], e.g. ``Simulation.box[6:9]``) pull a
+    """Moving periodic images (``box_rates`` = dL/dt per axis [m/s], e.g. ``Simulation.boundary.motion(sim.box)["image_velocity"]``) pull a
     contact across a face apart at |dL/dt|: warned (``NumericalResolutionWarning``) when that moves it by
     more than delta_c in a step (ice: |dL/dt| > 44 m/s, i.e. v_b > 22 m/s; silicate: v_b > 0.4 m/s)."""
     if _jkr(model) is None or box_rates is None:
@@ -448,7 +448,7 @@ def check_scene(x, v, model, dt, box_lengths=None, box_rates=None, coordination=
                 strain_limit=STRAIN_LIMIT) -> dict:
     """Every check above, in order: material, time step and damping, positions, velocities, moving images.
     Meant for ``Simulation.__init__``: ``checks.check_scene(self.x, self.v, self.model, self.dt,
-    self.box_lengths, self.box[6:9])``. Returns the merged numbers ({} inside :func:`disabled`)."""
+    self.box_lengths, image_velocity)``. Returns the merged numbers ({} inside :func:`disabled`)."""
     if not _ENABLED[0]:
         return {}
     info = {}

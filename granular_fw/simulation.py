@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 
 import numba
 import numpy as np
 
 from . import checks, registry
+from .atomic import atomic_h5
 from .boundary.base import Boundary
 from .contact.base import ContactModel
 from .engine import builder
@@ -116,7 +116,8 @@ class Simulation:
         self._wrap_initial()
         # refuse inputs the model cannot integrate (coincident or deeply overlapping monomers, dt or k_n
         # past their stability bounds) and warn where the physics leaves its validity (docs/hard_cases.md)
-        checks.check_scene(self.x, self.v, self.model, self.dt, self.box_lengths, self.box[6:9])
+        checks.check_scene(self.x, self.v, self.model, self.dt, self.box_lengths,
+                           self.boundary.motion(self.box)["image_velocity"])
         self._seed = None if contacts is None else np.asarray(contacts, dtype=np.int64).reshape(-1, 2)
         if self._seed is not None and (self._seed.min(initial=0) < 0 or self._seed.max(initial=0) >= n):
             raise ValueError(f"contacts must index particles 0..{n - 1}")
@@ -161,29 +162,27 @@ class Simulation:
 
     @property
     def periodic(self):
-        return tuple(bool(self.box[3 + a] > 0) for a in range(3))
+        return self.boundary.periodic_axes(self.box)
 
     @property
     def volume(self) -> float:
-        if not all(self.periodic):
-            raise ValueError("the volume is defined only for a fully periodic box")
-        return float(self.box[0] * self.box[1] * self.box[2])
+        return self.boundary.volume(self.box)
 
     @property
     def box_lengths(self):
-        return np.where(self.box[3:6] > 0, self.box[0:3], np.inf)
+        return self.boundary.edges(self.box)
 
     def filling_factor(self) -> float:
         """phi = N (4/3) pi r0^3 / V (T19 Eq. 24)."""
         return self.n * 4.0 / 3.0 * math.pi * self.model.radius**3 / self.volume
 
     def _wrap_initial(self):
+        lengths = self.boundary.edges(self.box)
         for a in range(3):
-            if self.box[3 + a] > 0:
-                L = self.box[a]
-                if 2 * self.rc >= L:
-                    raise ValueError(f"periodic box edge {a} = {L:.4g} m must exceed twice the cutoff {self.rc:.4g} m")
-                self.x[:, a] -= L * np.floor(self.x[:, a] / L + 0.5)
+            if np.isfinite(lengths[a]) and 2 * self.rc >= lengths[a]:
+                raise ValueError(f"periodic box edge {a} = {lengths[a]:.4g} m must exceed twice the cutoff {self.rc:.4g} m")
+        # the initial positions' own images: x - L round(x / L) (no velocity remap before the first step)
+        self.x[:] = self.boundary.minimum_image(self.box, self.x)
 
     def _build(self):
         first_half, second_half = self.integrator.build_kernels()
@@ -303,11 +302,7 @@ class Simulation:
     def separations(self, pairs) -> np.ndarray:
         """Minimum-image x_i - x_j for index pairs."""
         pairs = np.asarray(pairs)
-        d = self.x[pairs[:, 0]] - self.x[pairs[:, 1]]
-        for a in range(3):
-            if self.box[3 + a] > 0:
-                d[:, a] -= self.box[a] * np.floor(d[:, a] / self.box[a] + 0.5)
-        return d
+        return self.boundary.minimum_image(self.box, self.x[pairs[:, 0]] - self.x[pairs[:, 1]])
 
     def energies(self) -> dict:
         """The energy ledger [J]. ``total`` = kinetic + stored + dissipated - boundary work is conserved."""
@@ -365,37 +360,27 @@ class Simulation:
     def checkpoint(self, path, extra: dict | None = None, observers: bool = True) -> None:
         """Write the full state (contact history included) atomically: temp file, fsync, rename.
         ``observers=False`` leaves out the observers' records (a reusable initial state)."""
-        import h5py
-
         self.prime()
-        path = os.fspath(path)
-        d = os.path.dirname(os.path.abspath(path))
-        fd, tmp = tempfile.mkstemp(prefix=".ckpt-", suffix=".h5", dir=d)
-        os.close(fd)
-        try:
-            with h5py.File(tmp, "w") as h:
-                h.attrs["version"] = CHECKPOINT_VERSION
-                h.attrs["dt"] = self.dt
-                h.attrs["time"] = self.time
-                h.attrs["model"] = self.model.describe()
-                for name in self._STATE:
-                    h.create_dataset(name, data=getattr(self, name))
-                for i, o in enumerate(self.observers if observers else ()):
-                    g = h.create_group(f"observer_{i}")
-                    for k, v in o.state_dict().items():
-                        g.create_dataset(k, data=np.asarray(v))
-                if extra:
-                    g = h.create_group("extra")
-                    for k, v in extra.items():
-                        g.attrs[k] = v
-                write_checksum(h)  # restore() refuses a file whose data no longer match
-                h.flush()
-            with open(tmp, "rb") as fh:
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.remove(tmp)
+
+        def write(h):
+            h.attrs["version"] = CHECKPOINT_VERSION
+            h.attrs["dt"] = self.dt
+            h.attrs["time"] = self.time
+            h.attrs["model"] = self.model.describe()
+            for name in self._STATE:
+                h.create_dataset(name, data=getattr(self, name))
+            for i, o in enumerate(self.observers if observers else ()):
+                g = h.create_group(f"observer_{i}")
+                for k, v in o.state_dict().items():
+                    g.create_dataset(k, data=np.asarray(v))
+            if extra:
+                g = h.create_group("extra")
+                for k, v in extra.items():
+                    g.attrs[k] = v
+            write_checksum(h)  # restore() refuses a file whose data no longer match
+            h.flush()
+
+        atomic_h5(path, write)
 
     def restore(self, path) -> dict:
         """Load a checkpoint written by :meth:`checkpoint` into this (identically configured) scene."""

@@ -102,3 +102,50 @@ def test_momentum_across_the_moving_faces(seed, vb):
     assert np.allclose(p[1:], p0[1:], rtol=0, atol=1e-12 * scale)
     jumps = (p[0] - p0[0]) / (2 * vb * sim.model.mass)
     assert abs(jumps - round(jumps)) < 1e-6 and round(jumps) != 0
+
+
+# --- the Boundary owns space (issue 10): minimum image, edges, volume and motion in one place -------
+@settings(max_examples=50, deadline=None)
+@given(d=st.lists(st.floats(-50.0, 50.0), min_size=3, max_size=3),
+       edges=st.lists(st.floats(1.0, 7.0), min_size=3, max_size=3))
+def test_minimum_image_is_the_nearest_image(d, edges):
+    box = gf.Periodic(tuple(e * R0 for e in edges)).initial_box(np.zeros((1, 3)))
+    L = np.array(edges) * R0
+    d = np.array(d) * R0
+    m = gf.Periodic.minimum_image(box, d)
+    # in the half-open cell [-L/2, L/2) (up to rounding at the face), and an image of d
+    assert np.all(np.abs(m) <= 0.5 * L * (1 + 1e-12))
+    k = (d - m) / L
+    np.testing.assert_allclose(k, np.round(k), atol=1e-9)
+
+
+def test_open_axes_keep_the_separation_and_have_no_volume():
+    box = gf.Open().initial_box(np.zeros((1, 3)))
+    d = np.array([[3.0, -7.0, 1e3]]) * R0
+    assert np.array_equal(gf.Open.minimum_image(box, d), d)
+    assert np.all(np.isinf(gf.Open.edges(box))) and gf.Open.periodic_axes(box) == (False, False, False)
+    with pytest.raises(ValueError, match="fully periodic"):
+        gf.Open.volume(box)
+
+
+def test_motion_set_stop_and_restore_drive_the_box():
+    """A protocol moves the box only through the boundary: dL/dt = speed + strain_rate L per step."""
+    x = np.array([[0.0, 0.0, 0.0]])
+    sim = gf.Simulation(x, model=gf.JKRDominikTielens(), boundary=gf.Periodic((L, L, L)))
+    b = sim.boundary
+    b.set_motion(sim.box, speed=(2e-2, 0.0, 0.0), strain_rate=(0.0, -1e5, 0.0))
+    e0 = b.edges(sim.box).copy()
+    sim.run(10)
+    e1 = b.edges(sim.box)
+    # x: constant speed; y: exponential shrink at the strain rate; z: fixed
+    assert e1[0] == pytest.approx(e0[0] + 10 * 2e-2 * sim.dt, rel=1e-12)
+    assert e1[1] == pytest.approx(e0[1] * (1 - 1e5 * sim.dt) ** 10, rel=1e-12)
+    assert e1[2] == e0[2]
+    assert b.volume(sim.box) == pytest.approx(np.prod(e1), rel=1e-15)
+    m = b.motion(sim.box)
+    assert m["image_velocity"][0] == pytest.approx(2e-2) and m["image_velocity"][1] < 0
+    b.stop(sim.box)
+    sim.run(5)
+    assert np.array_equal(b.edges(sim.box), e1)
+    b.restore_motion(sim.box, m)
+    assert np.array_equal(b.motion(sim.box)["strain_rate"], m["strain_rate"])

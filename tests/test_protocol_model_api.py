@@ -188,8 +188,12 @@ def test_jkr_default_run_unchanged(tmp_path):
     assert res["eq33_prediction_Pa"] == float(tensile_strength_eq33(ice, res["phi_init"]))
     assert res["ratio_to_eq33"] == res["tensile_strength_Pa"] / res["eq33_prediction_Pa"]
     assert res["contact_model"] == "jkr_dt"
-    assert res["tensile_strength_Pa"] == 58476.90659513437
-    assert res["tensile_strength_coarse_Pa"] == 58476.90659513437
+    # the trajectory is that of 3da6412 bitwise (steps, contacts); P_max moved in the 14th digit
+    # (58476.90659513437 before) when the stress windows became differences of running totals that are
+    # never reset (observers own their windows, issue 10), instead of sums reset at every window
+    assert res["tensile_strength_Pa"] == 58476.90659513383
+    assert res["tensile_strength_coarse_Pa"] == 58476.90659513383
+    assert res["tensile_strength_Pa"] == pytest.approx(58476.90659513437, rel=1e-13)
     assert res["steps"] == 35400
 
 

@@ -25,18 +25,17 @@ many frames (``frame``, negative from the end), box edges per frame, time-depend
 
 from __future__ import annotations
 
-import contextlib
 import getpass
 import math
 import os
 import re
-import tempfile
 from decimal import Decimal
 from pathlib import Path
-from typing import Iterator, Optional
+from typing import Optional
 
 import numpy as np
 
+from ..atomic import atomic_path  # noqa: F401  (the package's one atomic writer; exports use it)
 from .bcca import Aggregate
 
 __all__ = [
@@ -106,25 +105,6 @@ def parse_length(text) -> float:
     if not math.isfinite(value):
         raise ValueError(f"length must be finite, got {text!r}")
     return value
-
-
-@contextlib.contextmanager
-def atomic_path(path) -> Iterator[Path]:
-    """Yield a temporary path in the target's directory; on success ``os.replace`` it onto ``path``.
-
-    Readers never see a half-written file, and a crash leaves the old file (if any) intact.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    tmp = Path(tmp)
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 def _creator_version() -> str:

@@ -33,37 +33,17 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from typing import ClassVar
 
 import attrs
 import numpy as np
 
+from ..atomic import atomic_h5  # noqa: F401  (re-exported: writers import it from here)
 from .base import Observer
 from .ledger import _every
 
 NM = 1e9  # m -> nm
 PS = 1e12  # s -> ps
-
-
-def atomic_h5(path, write):
-    """Call ``write(h5file)`` on a temp file next to ``path``, fsync it, then rename over ``path``."""
-    import h5py
-
-    path = os.fspath(path)
-    d = os.path.dirname(os.path.abspath(path))
-    os.makedirs(d, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=d)
-    os.close(fd)
-    try:
-        with h5py.File(tmp, "w") as h:
-            write(h)
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
 
 
 def _series(group, name, steps, times, values, unit):
@@ -211,7 +191,8 @@ class H5MDWriter(Observer):
         fr.setdefault("position", []).append(sim.x * NM)
         fr.setdefault("velocity", []).append(sim.v * (NM / PS))
         fr.setdefault("angular_velocity", []).append(sim.w / PS)
-        edges = np.where(sim.box[3:6] > 0, sim.box[0:3], 0.0) * NM
+        lengths = sim.boundary.edges(sim.box)
+        edges = np.where(np.isfinite(lengths), lengths, 0.0) * NM
         fr.setdefault("edges", []).append(edges)
         if self.contacts:
             fr.setdefault("contacts", []).append(np.asarray(sim.contacts(), dtype=np.int32).reshape(-1, 2))

@@ -72,7 +72,7 @@ class VirialStress(Observer):
         rec.setdefault("pressure", []).append(np.trace(mean) / 3.0)
         rec.setdefault("filling_factor", []).append(phi)
         rec.setdefault("window_phi_change", []).append(abs(phi - self._last_phi) / self._last_phi if self._last_phi else math.nan)
-        rec.setdefault("box_lengths", []).append(sim.box[0:3].copy())
+        rec.setdefault("box_lengths", []).append(sim.boundary.edges(sim.box))
         rec.setdefault("window_steps", []).append(count)
         self._last_phi = phi
 

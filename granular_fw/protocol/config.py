@@ -18,7 +18,7 @@ from .scene import COMPRESSION_STARTS
 
 #: keys added after runs were named by their digest: left out of it at these defaults, so a checkpoint of an
 #: older run of the same settings still resumes
-LATE_KEYS = {"contact_model": "jkr_dt", "model_options": {}}
+LATE_KEYS = {"contact_model": "jkr_dt", "model_options": {}, "spanning_speed_ratio": None}
 
 
 def _in(lo, hi, what, unit="", open_lo=True):

@@ -42,8 +42,8 @@ def write_state(sim, cfg: TensileConfig, path: str, phi_target: float) -> None:
     """Save a compressed state (positions, velocities, spins, contacts with their history, box) that
     ``TensileConfig(initial_state=path)`` stretches without compressing again. The box is saved at rest,
     as the compression stage leaves it when it finishes."""
-    rates = sim.box[6:15].copy()
-    sim.box[6:15] = 0.0
+    motion = sim.boundary.motion(sim.box)
+    sim.boundary.stop(sim.box)
     try:
         sim.checkpoint(path, observers=False, extra={
             "kind": "compressed_state", "phi_target": float(phi_target), "phi": float(sim.filling_factor()),
@@ -52,7 +52,7 @@ def write_state(sim, cfg: TensileConfig, path: str, phi_target: float) -> None:
             "spanning_speed_ratio": -1.0 if cfg.spanning_speed_ratio is None else float(cfg.spanning_speed_ratio),
             "compression_start": cfg.compression_start, "step": int(sim.step)})
     finally:
-        sim.box[6:15] = rates
+        sim.boundary.restore_motion(sim.box, motion)
 
 
 def _optional_ratio(value):

@@ -26,9 +26,11 @@ def _pos_int(instance, attribute, value):
 
 
 def _set_rates(sim, speed=(0.0, 0.0, 0.0), strain=(0.0, 0.0, 0.0)):
-    for a in range(3):
-        sim.box[9 + a] = speed[a]
-        sim.box[12 + a] = strain[a]
+    sim.boundary.set_motion(sim.box, speed=speed, strain_rate=strain)
+
+
+def _edges(sim):
+    return sim.boundary.edges(sim.box)
 
 
 @attrs.define
@@ -77,7 +79,7 @@ class Compress(Protocol):
             beta = self.spanning_speed_ratio if beta is None else min(beta, self.spanning_speed_ratio)
         if beta is not None:
             cs = float(sim.model.network_sound_speed(sim.filling_factor()))
-            rate = min(rate, 2.0 * beta * cs / sim.box[0])
+            rate = min(rate, 2.0 * beta * cs / _edges(sim)[0])
         return rate
 
     def _check_spanning(self, sim):
@@ -87,7 +89,7 @@ class Compress(Protocol):
             return True
         from ..aggregates import percolates
 
-        if percolates(sim.x, sim.contacts(), sim.box[0:3].copy()):
+        if percolates(sim.x, sim.contacts(), _edges(sim)):
             self.spanning_phi = float(sim.filling_factor())
             return True
         return False
@@ -107,7 +109,7 @@ class Compress(Protocol):
         r = -self._strain_rate(sim)
         _set_rates(sim, strain=(r, r, r))
         cs = float(sim.model.network_sound_speed(sim.filling_factor()))
-        face = 0.5 * abs(r) * sim.box[0]
+        face = 0.5 * abs(r) * _edges(sim)[0]
         self.max_face_ratio = max(self.max_face_ratio, face / cs)
         if self.spanning_phi > 0:
             self.max_face_ratio_spanning = max(self.max_face_ratio_spanning, face / cs)
@@ -140,8 +142,7 @@ class Compress(Protocol):
         return phi >= self.targets[-1]
 
     def finish(self, sim, context):
-        _set_rates(sim)
-        sim.box[6:9] = 0.0
+        sim.boundary.stop(sim.box)
 
     def state_dict(self):
         return {"reached": list(self.reached), "start_step": self.start_step, "max_face_ratio": self.max_face_ratio,
@@ -168,8 +169,7 @@ class Relax(Protocol):
 
     def start(self, sim, context):
         self.start_step = sim.step
-        _set_rates(sim)
-        sim.box[6:9] = 0.0
+        sim.boundary.stop(sim.box)
 
     def done(self, sim, context):
         return sim.step - self.start_step >= self.steps
@@ -248,7 +248,7 @@ class Stretch(Protocol):
 
         if not all(sim.periodic):
             raise ValueError("Stretch needs a fully periodic box")
-        if self.check_percolation and not percolates(sim.x, sim.contacts(), sim.box[0:3].copy(), axes=(0,)):
+        if self.check_percolation and not percolates(sim.x, sim.contacts(), _edges(sim), axes=(0,)):
             raise PercolationError(
                 "the contact network does not span the periodic box along x: stretching would only pull "
                 "a free cluster apart and measure no tensile strength. Compress to a higher phi_init or use "
@@ -288,8 +288,7 @@ class Stretch(Protocol):
         return False
 
     def finish(self, sim, context):
-        _set_rates(sim)
-        sim.box[6:9] = 0.0
+        sim.boundary.stop(sim.box)
 
     def state_dict(self):
         return {"phi_init": self.phi_init, "start_step": self.start_step, "peak": self.peak,

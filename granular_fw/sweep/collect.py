@@ -8,7 +8,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import datetime
 import glob
@@ -17,8 +16,8 @@ import json
 import math
 import os
 import subprocess
-import tempfile
 
+from ..atomic import atomic_write_json as _atomic_json, atomic_write_text
 from .grid import config_keys, state_hash
 
 def _clean(v):
@@ -26,25 +25,8 @@ def _clean(v):
 
 
 def atomic_write_json(path, obj) -> None:
-    """Write JSON so that readers see the old file or the whole new one: temp file, fsync, os.replace."""
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=d)
-    try:
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; results are for everyone who reads DIR
-        with os.fdopen(fd, "w") as fh:
-            json.dump(obj, fh, indent=1, sort_keys=True, allow_nan=False, default=str)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-    with contextlib.suppress(OSError):  # make the rename durable
-        dfd = os.open(d, os.O_RDONLY)
-        try:
-            os.fsync(dfd)
-        finally:
-            os.close(dfd)
+    """Results JSON, strict (no NaN), through the package's one atomic writer."""
+    _atomic_json(path, obj, indent=1, sort_keys=True, allow_nan=False, default=str)
 
 
 def read_json(path, default=None):
@@ -192,12 +174,7 @@ def write_table(out, rows) -> tuple[str, str]:
     w.writeheader()
     for r in full:
         w.writerow({c: "" if v is None else v for c, v in r.items()})
-    tmp = cpath + ".tmp"
-    with open(tmp, "w", newline="") as fh:
-        fh.write(buf.getvalue())
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, cpath)
+    atomic_write_text(cpath, buf.getvalue())
     return cpath, jpath
 
 
