@@ -49,6 +49,10 @@ ROWS = {
     "silicate_seed_3": {"material": "silicate", "radius": 0.6e-6, "seed": 3},
     # silicate's kinetic energy during the stretch is 10x ice's (relative to the work done): is the
     # shortfall the weak normal damping k_n = 0.01?
+    "xi_2A_seed_2": {"critical_rolling_displacement": 2e-10, "seed": 2},
+    "xi_2A_seed_3": {"critical_rolling_displacement": 2e-10, "seed": 3},
+    "xi_32A_seed_2": {"critical_rolling_displacement": 32e-10, "seed": 2},
+    "xi_32A_seed_3": {"critical_rolling_displacement": 32e-10, "seed": 3},
     "silicate_kn_0.1": {"material": "silicate", "radius": 0.6e-6, "damping_coefficient": 0.1},
 }
 
