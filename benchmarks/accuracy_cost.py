@@ -79,7 +79,22 @@ def _runs(stage):
             tag = "baseline" if knob == "baseline" else f"{knob}-{value:g}" if knob != "preset" else f"preset-{value}"
             out.append((f"{stage_name}__{tag}__n{n}__s{s}", knob, value, over, skin))
 
-    if stage == "n256":
+    if stage == "core":  # the study in priority order (what a short budget runs first); the same run names as n256
+        add("baseline", None, SEEDS, stage_name="n256")
+        add("dt_over_tc", 0.5, SEEDS, stage_name="n256")
+        add("dt_over_tc", 0.2, SEEDS, stage_name="n256")
+        add("vb_cm_s", 10, SEEDS, stage_name="n256")
+        add("beta", 0.25, SEEDS, stage_name="n256")
+        add("dt_over_tc", 0.05, SEEDS, stage_name="n256")
+        add("vb_ratio", 0.3, SEEDS, stage_name="n256")
+        add("beta", 2.0, SEEDS, stage_name="n256")
+        add("window", 2000, SEEDS, stage_name="n256")
+        add("skin_r0", 0.1, SEEDS, stage_name="n256")
+        add("vb_cm_s", 100, SEEDS, stage_name="n256")
+        add("vb_ratio", 0.1, SEEDS, stage_name="n256")
+        add("dt_over_tc", 0.3, SEEDS, stage_name="n256")
+        add("dt_over_tc", 0.02, [1], stage_name="n256")
+    elif stage == "n256":
         add("baseline", None, SEEDS)
         add("dt_over_tc", 0.5, SEEDS)
         for v in (0.2, 0.3, 0.05, 0.02):
@@ -105,13 +120,17 @@ def _runs(stage):
         add("dt_over_tc", 0.2, [1], n=1024)
         add("baseline", None, [2, 3], n=1024)
     elif stage == "n1024_more":
+        add("baseline", None, [4, 5], n=1024, stage_name="n1024")
         add("vb_ratio", 0.1, [1], n=1024, stage_name="n1024")
         add("beta", 0.5, [1], n=1024, stage_name="n1024")
     elif stage == "presets":
-        add("preset", "draft", [1, 2, 3, 4, 5, 6, 7, 8])
-        add("preset", "paper", [1])
+        add("preset", "draft", [1, 2, 3, 4, 5])
+    elif stage == "presets_paper":
+        add("preset", "paper", [1], stage_name="presets")
     elif stage == "presets_more":
         add("preset", "paper", [2, 3], stage_name="presets")
+    elif stage == "cal1024":
+        pass
     elif stage == "check":
         for name in ("draft", "standard", "paper"):
             add("preset", name, CHECK_SEEDS)
@@ -120,7 +139,7 @@ def _runs(stage):
     return out
 
 
-STAGES = ["n256", "n256_seeds", "n256_more", "n1024", "n1024_more", "presets", "presets_more", "check"]
+STAGES = ["core", "cal1024", "presets_paper", "n256", "n256_seeds", "n256_more", "n1024", "n1024_more", "presets", "presets_more", "check"]
 
 
 def atomic_write_json(path, data):
@@ -251,7 +270,26 @@ def run_one(name, knob, value, over, skin, force=False):
     return rec
 
 
+def calibrate_only(seeds=(1, 2, 3), n=1024):
+    """The calibration of the N = 1024 study seeds (no run): the cost per particle-step at N = 1024 is this
+    times the run/calibration ratio measured at N = 256 (docs/accuracy.md)."""
+    from granular_fw.protocol import presets
+
+    for s in seeds:
+        path = os.path.join(RESULTS, f"cal{n}__s{s}.json")
+        if os.path.exists(path):
+            continue
+        cfg = presets.config("standard", n=n, seed=s, threads=1)
+        rec = {"seed": s, "n": n, "calibration": presets.calibrate(cfg), "predicted": presets.predict_steps(cfg, {}),
+               "machine": _machine(), "load_average": os.getloadavg(), "finished": time.strftime("%Y-%m-%dT%H:%M:%S")}
+        atomic_write_json(path, rec)
+        print(f"calibration N = {n} seed {s}: {rec['calibration']}", flush=True)
+
+
 def cmd_run(args):
+    if args.stage == "cal1024":
+        calibrate_only()
+        return 0
     todo = [r for r in _runs(args.stage) if args.force or not os.path.exists(os.path.join(RESULTS, r[0] + ".json"))]
     print(f"stage {args.stage}: {len(todo)} runs to do", flush=True)
     t0 = time.perf_counter()
@@ -276,7 +314,7 @@ def cmd_plan(args):
 
 # ------------------------------------------------------------------------------------ collisions
 
-def _head_on(model, v, dt, steps_after=None):
+def _head_on(model, v, dt, steps_after=None, every=20):
     """Two monomers at relative speed v head-on (as tests/test_hard_cases.py::impact). Returns (stuck,
     restitution, closure)."""
     import granular_fw as gf
@@ -286,7 +324,7 @@ def _head_on(model, v, dt, steps_after=None):
     r0 = c.r0
     gap = max(3.0 * v * dt, 1e-3 * c.delta_c)
     d = 2.0 * r0 + gap
-    led = EnergyLedger(every=20)
+    led = EnergyLedger(every=every)
     sim = gf.Simulation([[0.0, 0.0, 0.0], [d, 0.0, 0.0]], [[0.5 * v, 0, 0], [-0.5 * v, 0, 0]], model=model,
                         observers=[led], dt=dt)
     steps = int(round((20.0 * c.collision_time + gap / v) / dt)) + (2000 if steps_after is None else steps_after)
@@ -300,7 +338,7 @@ def _stick_band(model, dt, vs, lo=0.85, hi=1.25, points=161):
     """Scan v/v_stick: the highest speed that sticks and the lowest that bounces (outcome is not monotonic
     in a narrow band, docs/hard_cases.md)."""
     fs = np.linspace(lo, hi, points)
-    out = [(f, _head_on(model, f * vs, dt)[0]) for f in fs]
+    out = [(f, _head_on(model, f * vs, dt, every=10**6)[0]) for f in fs]
     stick = [f for f, s in out if s]
     bounce = [f for f, s in out if not s]
     return {"highest_sticking": max(stick) if stick else None, "lowest_bouncing": min(bounce) if bounce else None,
@@ -346,14 +384,52 @@ def cmd_collisions(args):
 
 # ------------------------------------------------------------------------------------ summary
 
+MAIN_JOB_ROWS = {1: "default", 2: "seed_2", 3: "seed_3"}  # benchmarks/results/main_job_rows: standard's settings at N = 1024
+
+
+def _main_job_rows():
+    """The issue-8 main-job runs of seeds 1-3 (every default: the standard preset at N = 1024) as study runs.
+    Their steps and P_max count; their wall times do not (4-8 jobs shared the cores), and they have no CPU
+    time: the N = 1024 cost comes from calibrations (stage cal1024) times the N = 256 run/calibration ratio."""
+    from granular_fw.protocol import presets
+
+    out = []
+    for seed, row in MAIN_JOB_ROWS.items():
+        path = os.path.join(HERE, "results", "main_job_rows", row + ".json")
+        if not os.path.exists(path):
+            continue
+        with open(path) as fh:
+            res = json.load(fh)
+        cfg = presets.config("standard", seed=seed)
+        full = presets.predict_steps(cfg, {})["stretch_full"]
+        out.append({"name": f"n1024__baseline__n1024__s{seed}", "knob": "baseline", "value": None, "source": path,
+                    "config": {"n": 1024, "seed": seed}, "results": res, "steps": res["steps"],
+                    "particle_steps": res["particle_steps"], "wall_s": res["wall_time_s"], "cpu_s": None,
+                    "ledger_closure": None, "stretch_fraction": res["stretch_steps"] / full,
+                    "compression_steps": res["steps"] - res["stretch_steps"] - res["relax_steps"]})
+    return out
+
+
 def load_runs():
     out = []
     if not os.path.isdir(RESULTS):
         return out
     for f in sorted(os.listdir(RESULTS)):
-        if f.endswith(".json") and "__" in f:
+        if f.endswith(".json") and "__" in f and not f.startswith("cal"):
             with open(os.path.join(RESULTS, f)) as fh:
                 out.append(json.load(fh))
+    have = {r["name"] for r in out}
+    out += [r for r in _main_job_rows() if r["name"] not in have]
+    return out
+
+
+def load_calibrations(n=1024):
+    out = []
+    if os.path.isdir(RESULTS):
+        for f in sorted(os.listdir(RESULTS)):
+            if f.startswith(f"cal{n}__"):
+                with open(os.path.join(RESULTS, f)) as fh:
+                    out.append(json.load(fh))
     return out
 
 
@@ -390,6 +466,15 @@ def _stat(xs):
 def summarize(runs, stage_prefix=("n256", "n1024")):
     """Per knob and value: errors against the knob's reference on the same seeds, cost."""
     study = [r for r in runs if r["name"].split("__")[0] in stage_prefix]
+    rows, base = [], {}
+    for n in sorted({r["config"]["n"] for r in study}):
+        rn, bn = _summarize_n([r for r in study if r["config"]["n"] == n])
+        rows += rn
+        base.update(bn)
+    return rows, base
+
+
+def _summarize_n(study):
     base = {}
     by = {}
     for r in study:
@@ -426,11 +511,13 @@ def summarize(runs, stage_prefix=("n256", "n1024")):
                 if not _ok(r):
                     refused.append(r.get("error", "?"))
                     continue
-                walls.append(r["wall_s"])
-                cpus.append(r["cpu_s"])
                 steps.append(r["steps"])
                 pss.append(r["particle_steps"])
-                clos.append(r["ledger_closure"])
+                if r.get("cpu_s") is not None:  # runs imported from main_job_rows have neither
+                    walls.append(r["wall_s"])
+                    cpus.append(r["cpu_s"])
+                if r.get("ledger_closure") is not None:
+                    clos.append(r["ledger_closure"])
                 rr = ref.get(k)
                 if rr is not None and _ok(rr):
                     errs.append(_p(r) / _p(rr) - 1.0)
@@ -473,6 +560,16 @@ def study_json(runs, rows, base):
     cost, frac, baseline = {}, {}, {}
     for n in sorted({r["config"]["n"] for r in study_runs}):
         rs = [r for r in study_runs if r["config"]["n"] == n]
+        fr = [r["stretch_fraction"] for r in rs]
+        frac[str(n)] = {"median": float(np.median(fr)), "min": float(np.min(fr)), "max": float(np.max(fr)), "runs": len(fr)}
+        bl = [r for r in rs if r["knob"] == "baseline"]
+        e = _ensemble(bl)
+        if e:
+            baseline[str(n)] = e
+        timed = [r for r in rs if r.get("cpu_s") is not None and "calibration" in r]
+        if not timed:
+            continue
+        rs = timed
         # cost per particle-step over whole runs (the setup, the stage logic and the output included), in CPU
         # time (robust to other jobs on the core) and wall time, and the calibration's, as presets.calibrate
         ns = [r["wall_s"] / r["particle_steps"] * 1e9 for r in rs]
@@ -485,14 +582,18 @@ def study_json(runs, rows, base):
                         "run_over_calibration": {"median": float(np.median(ratio)), "min": float(np.min(ratio)),
                                                  "max": float(np.max(ratio))} if ratio else None,
                         "cpu_ns_range": [float(np.min(cns)), float(np.max(cns))], "runs": len(rs)}
-        fr = [r["stretch_fraction"] for r in rs]
-        frac[str(n)] = {"median": float(np.median(fr)), "min": float(np.min(fr)), "max": float(np.max(fr)), "runs": len(fr)}
-        bl = [r for r in rs if r["knob"] == "baseline"]
-        e = _ensemble(bl)
-        if e:
-            baseline[str(n)] = e
+    for n in (1024,):
+        cals = load_calibrations(n)
+        if str(n) in cost or not cals or "256" not in cost or not cost["256"]["run_over_calibration"]:
+            continue
+        c = float(np.median([c["calibration"]["cpu_ns_per_particle_step"] for c in cals]))
+        ratio = cost["256"]["run_over_calibration"]["median"]
+        cost[str(n)] = {"cpu_ns_per_particle_step": c * ratio, "calibration_cpu_ns_per_particle_step": c,
+                        "run_over_calibration": cost["256"]["run_over_calibration"], "runs": 0,
+                        "note": f"no timed N = {n} run in the study: {len(cals)} calibrations x the N = 256 "
+                                "run/calibration ratio"}
     return {"source": "benchmarks/accuracy_cost.py summarize (docs/accuracy.md)", "written": time.strftime("%Y-%m-%dT%H:%M:%S"),
-            "machine": study_runs[0]["machine"] if study_runs else {}, "cost": cost, "stretch_fraction": frac,
+            "machine": next((r["machine"] for r in study_runs if "machine" in r), {}), "cost": cost, "stretch_fraction": frac,
             "baseline": baseline, "knob_errors": {f"{r['knob']}={r['value']:g}": r["pmax_err"] for r in rows},
             "presets": preset_entries(runs, rows)}
 
@@ -545,6 +646,28 @@ def preset_entries(runs, rows):
     return out
 
 
+def accuracy_per_second(rows, n=256):
+    """For each knob: from the baseline value to each more expensive value of it, the P_max error removed
+    per second of extra cost (rms over seeds; CPU time). Sorted, best first."""
+    out = []
+    for knob in KNOBS:
+        rs = [r for r in rows if r["knob"] == knob and r["n"] == n and r["pmax_err"] and r["cpu_s"]]
+        base = [r for r in rs if r["is_baseline"]]
+        if knob == "vb_cm_s":  # no baseline value in cm/s: start from the baseline's 0.2 c_s,eff row
+            base = [r for r in rows if r["knob"] == "vb_ratio" and r["is_baseline"] and r["n"] == n and r["pmax_err"]]
+        if not base:
+            continue
+        b = base[0]
+        for r in rs:
+            if r is b or r["cpu_s"] <= b["cpu_s"]:
+                continue
+            gain = b["pmax_err"]["rms"] - r["pmax_err"]["rms"]
+            out.append({"knob": knob, "from": b["value"], "to": r["value"], "error_from": b["pmax_err"]["rms"],
+                        "error_to": r["pmax_err"]["rms"], "extra_s": r["cpu_s"] - b["cpu_s"],
+                        "error_removed_per_s": gain / (r["cpu_s"] - b["cpu_s"])})
+    return sorted(out, key=lambda d: -d["error_removed_per_s"])
+
+
 def _fmt(x, f="{:.3g}"):
     return "" if x is None else f.format(x)
 
@@ -553,8 +676,15 @@ def table_md(rows):
     lines = ["| knob | value | N | seeds | P_max error (rms, mean) | P_max 10⁴-step error (rms) | φ_peak/φ_init error (rms) | "
              "ledger closure (max) | steps (median) | particle-steps | wall [s] | CPU [s] | note |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    seen_base = set()
     for r in rows:
         e, ef, ep = r["pmax_err"], r["pmax10k_err"], r["phi_peak_err"]
+        if r["is_baseline"] and (r["is_reference"] or not e):  # the baseline once per N
+            if r["n"] in seen_base:
+                continue
+            seen_base.add(r["n"])
+            r = {**r, "knob": "baseline", "value": r["n"]}
+            e = ef = ep = None
         note = []
         if r["is_reference"]:
             note.append("reference")
@@ -654,6 +784,14 @@ def cmd_summarize(args):
         atomic_write_json(os.path.join(RESULTS, "summary.json"), {"rows": rows, "study": study})
         pareto_plot(rows, study, col, os.path.join(IMG, "accuracy_pareto.png"))
     print(table_md(rows))
+    print()
+    gains = accuracy_per_second(rows)
+    study["accuracy_per_second"] = gains
+    if not args.no_write:
+        atomic_write_json(os.path.join(RESULTS, "summary.json"), {"rows": rows, "study": study})
+    for g in gains:
+        print(f"{g['knob']}: {g['from']:g} -> {g['to']:g}: P_max error {100 * g['error_from']:.1f} % -> "
+              f"{100 * g['error_to']:.1f} % for +{g['extra_s']:.1f} s: {100 * g['error_removed_per_s']:+.2f} %/s")
     print()
     print(json.dumps({k: study[k] for k in ("cost", "stretch_fraction", "baseline", "presets")}, indent=1, default=_jsonable))
     return 0
