@@ -10,7 +10,7 @@ accepts only Angstrom / nm / pm / fm)::
                                (periodic files: boundary "periodic" and box/edges/{value,step,time})
     /particles/all/position/value  (1, N, 3) float64, unit "nm"
     /particles/all/position/step   (1,) int64, unit ""
-    /particles/all/position/time   (1,) float64, unit "s"
+    /particles/all/position/time   (1,) float64, unit "ps" (as the simulation output's H5MDWriter)
     /particles/all/radius          (N,) float64, unit "nm" (time independent)
     /connectivity/contacts         (M, 2) int64, unit "", attrs particles_group = "/particles/all"
     /parameters                attrs radius_m, seed, n, method, material
@@ -151,12 +151,12 @@ def write_h5md(agg: Aggregate, path, author: Optional[str] = None, box_lengths=N
                 ev = edges.create_dataset("value", data=np.asarray(box_lengths, dtype=np.float64)[None, :] * nm)
                 ev.attrs["unit"] = "nm"
                 edges.create_dataset("step", data=np.zeros(1, dtype=np.int64)).attrs["unit"] = ""
-                edges.create_dataset("time", data=np.zeros(1)).attrs["unit"] = "s"
+                edges.create_dataset("time", data=np.zeros(1)).attrs["unit"] = "ps"
             posg = part.create_group("position")
             v = posg.create_dataset("value", data=agg.positions[None, :, :] * nm)
             v.attrs["unit"] = "nm"
             posg.create_dataset("step", data=np.zeros(1, dtype=np.int64)).attrs["unit"] = ""
-            posg.create_dataset("time", data=np.zeros(1)).attrs["unit"] = "s"
+            posg.create_dataset("time", data=np.zeros(1)).attrs["unit"] = "ps"
             r = part.create_dataset("radius", data=np.full(agg.n, agg.radius * nm))
             r.attrs["unit"] = "nm"
 

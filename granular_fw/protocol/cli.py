@@ -38,12 +38,10 @@ OPTIONS = [
 
 
 def _length(text):
+    """'0.1um', '8A' or '8Å', '0.8nm', bare metres: the package's one length parser (exact decimal scaling)."""
     from ..aggregates.io import parse_length
 
-    t = text.strip().replace("Å", "A")
-    if t.endswith("A") and not t.endswith("um"):
-        return float(t[:-1]) * 1e-10
-    return parse_length(t)
+    return parse_length(text)
 
 
 def _key_values(items):

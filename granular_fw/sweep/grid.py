@@ -71,12 +71,10 @@ def _check_key(key, where):
 
 
 def _length(text: str) -> float:
+    """The package's one length parser ('8A' is exactly the double nearest 8e-10)."""
     from ..aggregates.io import parse_length
 
-    t = text.strip().replace("Å", "A")
-    if t.endswith("A"):  # angstrom, scaled exactly: "8A" is the double nearest 8e-10
-        t = t[:-1].strip() + "e-10"
-    return parse_length(t)
+    return parse_length(text)
 
 
 _DEFAULTS = {a.name: a.default for a in attrs.fields(AccuracyConfig)}
