@@ -20,6 +20,7 @@ import numba
 import numpy as np
 
 from . import checks, registry
+from . import physics
 from .atomic import atomic_h5
 from .boundary.base import Boundary
 from .contact.base import ContactModel
@@ -174,7 +175,7 @@ class Simulation:
 
     def filling_factor(self) -> float:
         """phi = N (4/3) pi r0^3 / V (T19 Eq. 24)."""
-        return self.n * 4.0 / 3.0 * math.pi * self.model.radius**3 / self.volume
+        return float(physics.filling_factor(self.n, self.model.radius, self.volume))
 
     def _wrap_initial(self):
         lengths = self.boundary.edges(self.box)

@@ -14,6 +14,8 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from ..physics import filling_factor
+
 __all__ = ["register", "main"]
 
 SLOPE_RANGE = (4.0, 16.0)  # r_in/r0 range of the printed small-r slope of N(r < r_in)
@@ -90,7 +92,7 @@ def _cmd_analyze(args) -> int:
     if info["n_frames"] > 1 or info["simulation"]:
         print(_frame_line(info))
     if box is not None and np.all(np.isfinite(box)):
-        phi = agg.n * 4.0 / 3.0 * math.pi * r0**3 / float(np.prod(box))
+        phi = filling_factor(agg.n, r0, float(np.prod(box)))
         print(f"filling factor phi = N (4/3) pi r0^3 / V = {phi:.5g}")
     print(f"R_g = {rg:.5g} m = {rg / r0:.4g} r0   (R_c = sqrt(5/3) R_g = {math.sqrt(5 / 3) * rg / r0:.4g} r0)")
 
