@@ -42,12 +42,15 @@ if not os.environ.get("PYTHONPATH"):  # PYTHONPATH may point at a frozen export 
 
 # each knob: (setting it changes, baseline value, reference value = the converged end, values studied)
 KNOBS = {
-    "dt_over_tc": ("dt_over_tc", 0.1, 0.02, [0.02, 0.05, 0.1, 0.2, 0.3, 0.5]),
+    "dt_over_tc": ("dt_over_tc", 0.1, 0.05, [0.02, 0.05, 0.1, 0.2, 0.3, 0.5]),  # 0.02 (seed 1) checks 0.05
     "vb_ratio": ("boundary_speed_ratio", 0.2, None, [0.1, 0.2, 0.3]),
     "vb_cm_s": ("boundary_speed", None, None, [3, 10, 30, 100]),
     "beta": ("max_speed_ratio", 1.0, 0.25, [0.25, 0.5, 1.0, 2.0]),
     "window": ("window", None, 10000, [2000, 5000, 10000, 20000]),
     "skin_r0": ("skin", 0.3, 0.3, [0.1, 0.2, 0.3, 0.5]),
+    # dt x (1 + value): a perturbation far below any discretisation error; its P_max change is the
+    # realisation floor of a same-seed comparison (the chaos of the network's breaking)
+    "perturb": ("dt_over_tc", None, None, [1e-6]),
 }
 # the v_b reference is 10 cm/s (0.046 c_s,eff, T19's fiducial); 3 cm/s (seed 1) shows whether it has converged
 VB_REFERENCE_CM_S = 10
@@ -69,6 +72,8 @@ def _runs(stage):
                 over["boundary_speed"] = value / 100.0
             elif knob == "skin_r0":
                 skin = value
+            elif knob == "perturb":
+                over["dt_over_tc"] = 0.1 * (1.0 + value)
             elif knob == "preset":
                 from granular_fw.protocol.presets import preset
 
@@ -94,6 +99,8 @@ def _runs(stage):
         add("vb_ratio", 0.1, SEEDS, stage_name="n256")
         add("dt_over_tc", 0.3, SEEDS, stage_name="n256")
         add("dt_over_tc", 0.02, [1], stage_name="n256")
+    elif stage == "floor":
+        add("perturb", 1e-6, SEEDS, stage_name="n256")
     elif stage == "n256":
         add("baseline", None, SEEDS)
         add("dt_over_tc", 0.5, SEEDS)
@@ -139,7 +146,7 @@ def _runs(stage):
     return out
 
 
-STAGES = ["core", "cal1024", "presets_paper", "n256", "n256_seeds", "n256_more", "n1024", "n1024_more", "presets", "presets_more", "check"]
+STAGES = ["core", "floor", "cal1024", "presets_paper", "n256", "n256_seeds", "n256_more", "n1024", "n1024_more", "presets", "presets_more", "check"]
 
 
 def atomic_write_json(path, data):
@@ -495,6 +502,8 @@ def _summarize_n(study):
         return by.get((knob, value), {})
 
     def ref_group(knob):
+        if knob == "perturb":
+            return base
         if knob in ("vb_ratio", "vb_cm_s"):
             return by.get(("vb_cm_s", VB_REFERENCE_CM_S), {})
         return group(knob, KNOBS[knob][2])
@@ -622,9 +631,16 @@ def preset_entries(runs, rows):
         parts = {}
         for knob, val in (("dt_over_tc", p.dt_over_tc), ("vb_ratio", p.boundary_speed_ratio), ("beta", p.max_speed_ratio)):
             parts[knob] = _knob_error(rows, knob, val)
+        # every same-seed difference carries the realisation floor (what a skin change alone does): take it
+        # out of each knob in quadrature, add it back once
+        fl = [r["pmax_err"]["rms"] for r in rows if r["knob"] == "perturb" and r["n"] == 256 and r["pmax_err"]]
+        floor = float(np.mean(fl)) if fl else 0.0
         known = [v for v in parts.values() if v is not None]
-        ent = {"n": p.n, "settings": p.settings(), "knob_errors": parts,
-               "numerical_error": float(math.sqrt(sum(v * v for v in known))) if known else None}
+        sys_ = [math.sqrt(max(v * v - floor * floor, 0.0)) if v > 0 else 0.0 for v in known]
+        ent = {"n": p.n, "settings": p.settings(), "knob_errors": parts, "floor": floor,
+               "numerical_error": float(math.sqrt(floor * floor + sum(v * v for v in sys_))) if known else None,
+               "numerical_error_from": "N = 256 same-seed errors of the preset's dt, v_b and beta against the references, "
+                                       "the realisation floor (skin changes) taken out of each and added back once"}
         if e:
             ent.update(e)
         elif own:
@@ -709,14 +725,15 @@ def pareto_plot(rows, study, collisions, path):
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.4))
     ax = axes[0]
-    marks = {"dt_over_tc": "o-", "vb_ratio": "s-", "vb_cm_s": "D-", "beta": "^-", "window": "v-", "skin_r0": "x-"}
+    marks = {"dt_over_tc": "o-", "vb_ratio": "s-", "vb_cm_s": "D-", "beta": "^-", "window": "v-", "skin_r0": "x-",
+             "perturb": "k+"}
     labels = {"dt_over_tc": "dt [t_c]", "vb_ratio": "v_b [c_s,eff]", "vb_cm_s": "v_b [cm/s]", "beta": "beta (compression cap)",
-              "window": "window [steps]", "skin_r0": "skin [r0]"}
+              "window": "window [steps]", "skin_r0": "skin [r0]", "perturb": "dt x (1 + 1e-6): the floor"}
     floor = []
     for knob in KNOBS:
         pts = [(r["cpu_s"], r["pmax_err"]["rms"], r["value"]) for r in rows if r["knob"] == knob and r["n"] == 256
                and r["pmax_err"] and r["cpu_s"] and not r["is_reference"]]
-        if knob == "skin_r0":
+        if knob == "perturb":
             floor += [p[1] for p in pts]
         if not pts:
             continue
@@ -727,7 +744,7 @@ def pareto_plot(rows, study, collisions, path):
     for n, e in study.get("baseline", {}).items():
         ax.plot([], [])
     if floor:
-        ax.axhline(float(np.mean(floor)), color="gray", ls=":", lw=1, label="same-seed floor (skin changes only)")
+        ax.axhline(float(np.mean(floor)), color="gray", ls=":", lw=1, label="same-seed floor (dt x (1 + 1e-6))")
     for n, b in sorted(study.get("baseline", {}).items(), key=lambda kv: int(kv[0])):
         w = [r["cpu_s"] for r in rows if r["knob"] == "dt_over_tc" and r["value"] == 0.1 and r["n"] == int(n)]
         if w:
