@@ -313,6 +313,26 @@ def _pair_chunk(pair, VIRIAL, LEDGER, USES_VEL, ND):
     return njit(pair_chunk)
 
 
+@njit(inline="always")
+def _first_half_done(work, part_n, npc, box, box_ref, L0, L1, L2):
+    """After a step's first half (box motion from edges L0, L1, L2, kick, drift, wrap): book the box
+    change and the kinetic change of wrapping for the boundary work, and return the skin used up
+    (twice the largest displacement since the rebuild plus the box's change)."""
+    work[W_DL] = box[0] - L0
+    work[W_DL + 1] = box[1] - L1
+    work[W_DL + 2] = box[2] - L2
+    ekj = 0.0
+    dmax = 0.0
+    for c in range(npc):
+        ekj += part_n[c, 0]
+        dmax = max(dmax, part_n[c, 1])
+    work[W_EKJ] = ekj
+    moved = 2.0 * math.sqrt(dmax)
+    for a in range(3):
+        moved += abs(box[a] - box_ref[a])
+    return moved
+
+
 Passes = collections.namedtuple("Passes", "pair_chunk first_only gather_only gather_second gather_second_first")
 
 
@@ -401,22 +421,10 @@ def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, viri
             L1 = box[1]
             L2 = box[2]
             advance_box(box, dt)
-            work[W_DL] = box[0] - L0
-            work[W_DL + 1] = box[1] - L1
-            work[W_DL + 2] = box[2] - L2
             for c1 in prange(npc):
                 first_only(c1, x, v, w, f, tau, rot, disp, inv_m, inv_I, dt, box, inc_start, inc, touching,
                            fc, ti, tj, part_n)
-            ekj = 0.0
-            dmax = 0.0
-            for c in range(npc):
-                ekj += part_n[c, 0]
-                dmax = max(dmax, part_n[c, 1])
-            work[W_EKJ] = ekj
-            moved = 2.0 * math.sqrt(dmax)
-            for a in range(3):
-                moved += abs(box[a] - box_ref[a])
-            if moved > skin:
+            if _first_half_done(work, part_n, npc, box, box_ref, L0, L1, L2) > skin:
                 return done, True
         while True:
             # ---- pair pass (the first half of this step is done)
@@ -515,19 +523,7 @@ def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, viri
             if not more:
                 break
             # ---- the next step's first half is done: its box change, kinetic change of wrapping, skin
-            work[W_DL] = box[0] - L0
-            work[W_DL + 1] = box[1] - L1
-            work[W_DL + 2] = box[2] - L2
-            ekj = 0.0
-            dmax = 0.0
-            for c in range(npc):
-                ekj += part_n[c, 0]
-                dmax = max(dmax, part_n[c, 1])
-            work[W_EKJ] = ekj
-            moved = 2.0 * math.sqrt(dmax)
-            for a in range(3):
-                moved += abs(box[a] - box_ref[a])
-            if moved > skin:
+            if _first_half_done(work, part_n, npc, box, box_ref, L0, L1, L2) > skin:
                 return done, True
         return done, False
 
