@@ -640,7 +640,7 @@ def preset_entries(runs, rows):
         ent = {"n": p.n, "settings": p.settings(), "knob_errors": parts, "floor": floor,
                "numerical_error": float(math.sqrt(floor * floor + sum(v * v for v in sys_))) if known else None,
                "numerical_error_from": "N = 256 same-seed errors of the preset's dt, v_b and beta against the references, "
-                                       "the realisation floor (skin changes) taken out of each and added back once"}
+                                       "the realisation floor (the change a dt x (1 + 1e-6) perturbation makes) taken out of each and added back once"}
         if e:
             ent.update(e)
         elif own:
@@ -662,12 +662,16 @@ def preset_entries(runs, rows):
     return out
 
 
-def accuracy_per_second(rows, n=256):
-    """For each knob: from the baseline value to each more expensive value of it, the P_max error removed
-    per second of extra cost (rms over seeds; CPU time). Sorted, best first."""
+def accuracy_per_second(rows, n=256, ns=None):
+    """For each knob: from the baseline value to each other value of it, the P_max error (rms over seeds,
+    against the knob's reference) removed per second of cost change. The cost is the median particle-steps
+    x the study's CPU ns per particle-step (deterministic: the CPU times of single runs scatter by +-20 %
+    on the shared core). Sorted, best first; a change that is cheaper and more accurate is "free"."""
     out = []
+    cps = [r["cpu_s"] / r["particle_steps"] for r in rows if r["n"] == n and r.get("cpu_s") and r["particle_steps"]]
+    sec = ns * 1e-9 if ns is not None else (float(np.median(cps)) if cps else 1.3e-7)
     for knob in KNOBS:
-        rs = [r for r in rows if r["knob"] == knob and r["n"] == n and r["pmax_err"] and r["cpu_s"]]
+        rs = [r for r in rows if r["knob"] == knob and r["n"] == n and r["pmax_err"] and r["particle_steps"]]
         base = [r for r in rs if r["is_baseline"]]
         if knob == "vb_cm_s":  # no baseline value in cm/s: start from the baseline's 0.2 c_s,eff row
             base = [r for r in rows if r["knob"] == "vb_ratio" and r["is_baseline"] and r["n"] == n and r["pmax_err"]]
@@ -675,12 +679,14 @@ def accuracy_per_second(rows, n=256):
             continue
         b = base[0]
         for r in rs:
-            if r is b or r["cpu_s"] <= b["cpu_s"]:
+            if r is b:
                 continue
             gain = b["pmax_err"]["rms"] - r["pmax_err"]["rms"]
+            extra = (r["particle_steps"] - b["particle_steps"]) * sec
             out.append({"knob": knob, "from": b["value"], "to": r["value"], "error_from": b["pmax_err"]["rms"],
-                        "error_to": r["pmax_err"]["rms"], "extra_s": r["cpu_s"] - b["cpu_s"],
-                        "error_removed_per_s": gain / (r["cpu_s"] - b["cpu_s"])})
+                        "error_to": r["pmax_err"]["rms"], "bias_from": b["pmax_err"]["mean"], "bias_to": r["pmax_err"]["mean"],
+                        "extra_s": extra, "free": extra <= 0 and gain > 0,
+                        "error_removed_per_s": gain / extra if extra > 0 else (math.inf if gain > 0 else -math.inf)})
     return sorted(out, key=lambda d: -d["error_removed_per_s"])
 
 
@@ -746,7 +752,7 @@ def pareto_plot(rows, study, collisions, path):
     if floor:
         ax.axhline(float(np.mean(floor)), color="gray", ls=":", lw=1, label="same-seed floor (dt x (1 + 1e-6))")
     for n, b in sorted(study.get("baseline", {}).items(), key=lambda kv: int(kv[0])):
-        w = [r["cpu_s"] for r in rows if r["knob"] == "dt_over_tc" and r["value"] == 0.1 and r["n"] == int(n)]
+        w = [r["cpu_s"] for r in rows if r["knob"] == "dt_over_tc" and r["value"] == 0.1 and r["n"] == int(n) and r["cpu_s"]]
         if w:
             ax.plot(w, [b["sd_over_mean"]], "k*", ms=10)
             ax.annotate(f"seed scatter N={n}", (w[0], b["sd_over_mean"]), fontsize=7, xytext=(4, -8), textcoords="offset points")
@@ -759,7 +765,7 @@ def pareto_plot(rows, study, collisions, path):
     ax = axes[1]
     if collisions:
         rowsc = [c for c in collisions["rows"] if not c.get("refused")]
-        for kn, mk in ((0.01, "o-"), (0.0, "s--")):
+        for kn, mk, mk2 in ((0.01, "o-", "o:"), (0.0, "s--", "s-.")):
             rc = [c for c in rowsc if c["k_n"] == kn]
             ref = min(rc, key=lambda c: c["dt_over_tc"])
             xs = [c["wall_s"] for c in rc if c is not ref]
@@ -767,7 +773,7 @@ def pareto_plot(rows, study, collisions, path):
             ax.plot(xs, np.maximum(e, 1e-6), mk, label=f"restitution at 2 v_stick, k_n = {kn:g}")
             vs = [abs(0.5 * (c["highest_sticking"] + c["lowest_bouncing"]) / (0.5 * (ref["highest_sticking"] + ref["lowest_bouncing"])) - 1)
                   for c in rc if c is not ref]
-            ax.plot(xs, np.maximum(vs, 1e-6), mk.replace("-", ":"), label=f"sticking velocity, k_n = {kn:g}")
+            ax.plot(xs, np.maximum(vs, 1e-6), mk2, label=f"sticking velocity, k_n = {kn:g}")
             for c, x, y in zip([c for c in rc if c is not ref], xs, e):
                 ax.annotate(f"{c['dt_over_tc']:g}", (x, max(y, 1e-6)), fontsize=6)
         ax.set_xscale("log")
@@ -806,9 +812,12 @@ def cmd_summarize(args):
     study["accuracy_per_second"] = gains
     if not args.no_write:
         atomic_write_json(os.path.join(RESULTS, "summary.json"), {"rows": rows, "study": study})
+    print("| knob | from | to | P_max error rms (mean) | cost change [s] | error removed per s |")
+    print("|---|---|---|---|---|---|")
     for g in gains:
-        print(f"{g['knob']}: {g['from']:g} -> {g['to']:g}: P_max error {100 * g['error_from']:.1f} % -> "
-              f"{100 * g['error_to']:.1f} % for +{g['extra_s']:.1f} s: {100 * g['error_removed_per_s']:+.2f} %/s")
+        per = "free (cheaper and better)" if g["free"] else f"{100 * g['error_removed_per_s']:+.2f} %/s"
+        print(f"| {g['knob']} | {g['from']:g} | {g['to']:g} | {100 * g['error_from']:.1f} % ({100 * g['bias_from']:+.1f} %) -> "
+              f"{100 * g['error_to']:.1f} % ({100 * g['bias_to']:+.1f} %) | {g['extra_s']:+.1f} | {per} |")
     print()
     print(json.dumps({k: study[k] for k in ("cost", "stretch_fraction", "baseline", "presets")}, indent=1, default=_jsonable))
     return 0

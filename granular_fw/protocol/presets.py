@@ -122,12 +122,17 @@ class Preset:
 
 # chosen from the study (docs/accuracy.md, "The presets"); the prediction numbers are in accuracy_study.json
 PRESETS = {
-    "draft": Preset(name="draft", n=256, dt_over_tc=0.2, boundary_speed_ratio=0.3, max_speed_ratio=2.0,
+    # beta = 0.25: at N = 256 the constant C_v binds over most of the compression, so the cap costs +18 % steps
+    # and removes the +37 % bias of beta = 1 (the largest systematic error of the study); dt = 0.2 t_c and
+    # v_b = 0.3 c_s,eff halve the cost with no systematic shift beyond the realisation floor (docs/accuracy.md)
+    "draft": Preset(name="draft", n=256, dt_over_tc=0.2, boundary_speed_ratio=0.3, max_speed_ratio=0.25,
                     purpose="seconds: a trend, a smoke test, a parameter scan at N = 256"),
     "standard": Preset(name="standard", n=1024, dt_over_tc=0.1, boundary_speed_ratio=0.2, max_speed_ratio=1.0,
                        purpose="minutes: the main job's defaults (N = 1024)"),
-    "paper": Preset(name="paper", n=1024, dt_over_tc=0.1, boundary_speed_ratio=0.1, max_speed_ratio=0.5,
-                    purpose="the converged settings of the study at N = 1024 (for T19's N = 16384 add n=...)"),
+    # the references of the study at N = 1024: v_b = 0.1 c_s,eff and beta = 0.25 (T19-like quasi-static
+    # protocol); for T19's fiducial N = 16384 add n=16384
+    "paper": Preset(name="paper", n=1024, dt_over_tc=0.1, boundary_speed_ratio=0.1, max_speed_ratio=0.25,
+                    purpose="the study's converged settings at N = 1024 (tens of minutes)"),
 }
 
 
