@@ -53,6 +53,9 @@ ROWS = {
     "xi_2A_seed_3": {"critical_rolling_displacement": 2e-10, "seed": 3},
     "xi_32A_seed_2": {"critical_rolling_displacement": 32e-10, "seed": 2},
     "xi_32A_seed_3": {"critical_rolling_displacement": 32e-10, "seed": 3},
+    # T19 stretched at v_b = 10 cm/s throughout: 0.41 c_s,eff at r0 = 0.9 um, 0.64 c_s,eff for silicate
+    "r0_0.9um_vb_10cm": {"radius": 0.9e-6, "boundary_speed": 0.1},
+    "silicate_vb_10cm": {"material": "silicate", "radius": 0.6e-6, "boundary_speed": 0.1},
     "silicate_kn_0.1": {"material": "silicate", "radius": 0.6e-6, "damping_coefficient": 0.1},
 }
 
@@ -90,13 +93,12 @@ def run_row(name: str) -> dict:
     return res
 
 
-def table() -> str:
+def table(out=OUT) -> str:
     lines = ["| row | P_max [Pa] | Eq. 33 [Pa] | ratio | peak φ/φ_init | v_b [m/s] | v_b/c_s,eff | quasi-static | "
              "window | steps | wall [s] | passes |", "|" + "---|" * 12]
     for name in ROWS:
-        p = os.path.join(OUT, name + ".json")
+        p = os.path.join(out, name + ".json")
         if not os.path.exists(p):
-            lines.append(f"| {name} | (not run) |" + " |" * 10)
             continue
         r = json.load(open(p))
         lines.append(
@@ -113,10 +115,12 @@ def main(argv=None):
     r = sub.add_parser("run")
     r.add_argument("--workers", type=int, default=2)
     r.add_argument("--rows", nargs="*", default=list(ROWS))
-    sub.add_parser("table")
+    t = sub.add_parser("table")
+    t.add_argument("--results", default=OUT, help="folder of row JSONs (default: the current defaults' rows; "
+                   "no_spanning_cap/ holds the rows run before the compression's spanning cap)")
     args = ap.parse_args(argv)
     if args.cmd == "table":
-        print(table())
+        print(table(args.results))
         return 0
     todo = [n for n in args.rows if not os.path.exists(os.path.join(OUT, n + ".json"))]
     with ProcessPoolExecutor(args.workers) as ex:
