@@ -402,7 +402,8 @@ def _main_job_rows():
 
     out = []
     for seed, row in MAIN_JOB_ROWS.items():
-        path = os.path.join(HERE, "results", "main_job_rows", row + ".json")
+        # the rows without the compression's spanning cap: the code of this study (before 2b472b1)
+        path = os.path.join(HERE, "results", "main_job_rows", "no_spanning_cap", row + ".json")
         if not os.path.exists(path):
             continue
         with open(path) as fh:
