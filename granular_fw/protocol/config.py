@@ -70,9 +70,11 @@ class TensileConfig:
     compression_rate: float = attrs.field(default=1e-4, converter=float, validator=_in(0, 1e-2, "C_v"))
     # the compression face speed stays below max_speed_ratio x c_s,eff(phi) at the current phi
     max_speed_ratio: float = attrs.field(default=1.0, converter=float, validator=_in(0, 10, "beta"))
-    # ... and below spanning_speed_ratio x c_s,eff(phi) once the network spans the box (None: beta throughout)
+    # ... and below spanning_speed_ratio x c_s,eff(phi) once the network spans the box (None: beta
+    # throughout): 0.3, the quasi-static bound of the stretch, so the default compression is static once
+    # the network can carry stress (issue 11; +19 % steps for the main job, docs/tensile.md)
     spanning_speed_ratio: float | None = attrs.field(
-        default=None, converter=attrs.converters.optional(float),
+        default=0.3, converter=attrs.converters.optional(float),
         validator=attrs.validators.optional(_in(0, 10, "beta_s (spanning_speed_ratio)")))
     # "first_contact": start at the smallest cube where no periodic image interacts yet (scene.py)
     compression_start: str = attrs.field(default="first_contact")

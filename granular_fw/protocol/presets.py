@@ -44,6 +44,7 @@ from typing import ClassVar
 import attrs
 
 from ..contact.jkr_dt import JKRDominikTielens
+from .stages import Compress
 from .tensile import TensileConfig
 
 STUDY_PATH = os.path.join(os.path.dirname(os.path.abspath(__file__)), "accuracy_study.json")
@@ -220,7 +221,8 @@ def compression_steps(cfg, phi_start: float, grid: int = 100) -> int:
     phi, steps = float(phi_start), 0
     while phi < cfg.phi_init:
         L = (v0 / phi) ** (1.0 / 3.0)
-        rate = min(cfg.compression_rate / tc, 2.0 * cfg.max_speed_ratio * float(model.network_sound_speed(phi)) / L)
+        beta = Compress.speed_ratio_at(phi, cfg.n, cfg.max_speed_ratio, cfg.spanning_speed_ratio)
+        rate = min(cfg.compression_rate / tc, 2.0 * beta * float(model.network_sound_speed(phi)) / L)
         phi *= math.exp(3.0 * rate * grid * dt)
         steps += grid
         if steps > 10**10:

@@ -82,6 +82,21 @@ class Compress(Protocol):
             rate = min(rate, 2.0 * beta * cs / _edges(sim)[0])
         return rate
 
+    @staticmethod
+    def spanning_phi_estimate(n: int) -> float:
+        """The filling factor at which a compressed BCCA of ``n`` monomers first spans the box, for step
+        predictions: 0.022 (N/1024)^-0.7, fitted to the first spanning updates measured at N = 256
+        (0.058, seed 2) and N = 1024 (0.017-0.027, seeds 1-3)."""
+        return 0.022 * (n / 1024) ** -0.7
+
+    @staticmethod
+    def speed_ratio_at(phi, n, max_speed_ratio, spanning_speed_ratio):
+        """The face-speed cap beta in force at ``phi`` (predictions; the stage itself detects spanning)."""
+        beta = max_speed_ratio
+        if spanning_speed_ratio is not None and phi >= Compress.spanning_phi_estimate(n):
+            beta = spanning_speed_ratio if beta is None else min(beta, spanning_speed_ratio)
+        return beta
+
     def _check_spanning(self, sim):
         """Record the first update at which the contact network spans the box (a graph search,
         ~0.5 ms at N = 1024; run on the stage grid only until it first succeeds)."""

@@ -22,6 +22,7 @@ import attrs
 from ..protocol.config import LATE_KEYS
 from ..protocol.presets import AccuracyConfig
 from ..protocol.presets import config as preset_config
+from ..protocol.stages import Compress
 from ..protocol.tensile import TensileConfig
 
 # the keys that act only after the compression; every other key (physics, N, seed, compression settings,
@@ -78,6 +79,8 @@ def _length(text: str) -> float:
 
 
 _DEFAULTS = {a.name: a.default for a in attrs.fields(AccuracyConfig)}
+#: optional settings with a non-None default that a grid may switch off with "none"
+OPTIONAL_CAPS = {"spanning_speed_ratio"}
 
 
 def _coerce(key, value, where):
@@ -86,6 +89,8 @@ def _coerce(key, value, where):
     if isinstance(value, str):
         if value.lower() in ("auto", "none", "default") and _DEFAULTS.get(key, 0) is None:
             return None
+        if value.lower() in ("none", "off") and key in OPTIONAL_CAPS:
+            return None  # a cap switched off
         if key in LENGTH_KEYS:
             try:
                 return _length(value)
@@ -294,7 +299,8 @@ def estimate_compress_steps(settings: dict, phi_max: float) -> float:
     dln = (math.log(phi_max) - math.log(phi_a)) / m
     for i in range(m):
         phi = phi_a * math.exp((i + 0.5) * dln)
-        rate = min(cfg.compression_rate / tc, 2 * cfg.max_speed_ratio * k * phi / cfg.box_edge(phi))
+        beta = Compress.speed_ratio_at(phi, cfg.n, cfg.max_speed_ratio, getattr(cfg, "spanning_speed_ratio", None))
+        rate = min(cfg.compression_rate / tc, 2 * beta * k * phi / cfg.box_edge(phi))
         t += dln / (3 * rate)
     return t / dt
 
