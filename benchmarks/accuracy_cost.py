@@ -604,7 +604,7 @@ def study_json(runs, rows, base):
                                 "run/calibration ratio"}
     return {"source": "benchmarks/accuracy_cost.py summarize (docs/accuracy.md)", "written": time.strftime("%Y-%m-%dT%H:%M:%S"),
             "machine": next((r["machine"] for r in study_runs if "machine" in r), {}), "cost": cost, "stretch_fraction": frac,
-            "baseline": baseline, "knob_errors": {f"{r['knob']}={r['value']:g}": r["pmax_err"] for r in rows},
+            "baseline": baseline, "knob_errors": {f"{r['knob']}={r['value']:g}": r["pmax_err"] for r in rows if r["pmax_err"]},
             "presets": preset_entries(runs, rows)}
 
 

@@ -155,10 +155,10 @@ def test_sweep_grid_accuracy_key():
 
 
 def test_predicted_compression_steps_are_the_stages(tmp_path):
-    """The wall-time prediction's compression part against a real compression (draft, N = 256, seed 9)."""
+    """The wall-time prediction's compression part against a real compression (draft at N = 128, seed 9)."""
     from granular_fw.protocol.tensile import run_compress
 
-    cfg = presets.config("draft", seed=9, threads=1)
+    cfg = presets.config("draft", n=128, seed=9, threads=1)
     pred = presets.compression_steps(cfg, presets.start_filling_factor(cfg))
     res = run_compress(cfg, [cfg.phi_init], out=str(tmp_path / "c.h5md"))
     assert abs(res["steps"] - pred) <= 100, (res["steps"], pred)  # one decision interval of the stage
