@@ -44,6 +44,15 @@ def _length(text):
     return parse_length(text)
 
 
+def _spanning_text(res):
+    """', then <= 0.3 (cap 0.3) once spanning at phi = ...' for the headline, or ''."""
+    cap, phi = res.get("compression_spanning_speed_cap"), res.get("compression_spanning_phi")
+    if cap is None or phi is None:
+        return ""
+    return (f"; once the network spans the box at phi = {phi:.3g}: <= "
+            f"{res['compression_max_face_over_sound_speed_spanning']:.3g} c_s,eff, cap {cap:g}")
+
+
 def _key_values(items):
     """["a=1", "b=x"] -> {"a": 1.0, "b": "x"} (numbers where they parse)."""
     out = {}
@@ -126,7 +135,8 @@ def _cmd_tensile(args):
     qs = "quasi-static" if res["quasi_static"] else "NOT QUASI-STATIC (quasi_static: false)"
     print(f"[{qs}] v_b = {res['boundary_speed_m_s']:.4g} m/s = {res['boundary_speed_over_sound_speed']:.3g} c_s,eff; "
           f"compression face <= {res['compression_max_face_over_sound_speed']:.3g} c_s,eff (cap "
-          f"{res['compression_speed_cap']:g}); {res['window_steps']}-step windows; relax {res['relax_steps']} steps; "
+          f"{res['compression_speed_cap']:g}{_spanning_text(res)}); {res['window_steps']}-step windows; "
+          f"relax {res['relax_steps']} steps; "
           f"stopped: {res['stop_reason']}")
     print(f"tensile strength P_max = {res['tensile_strength_coarse_Pa']:.4g} Pa at "
           f"{res['phi_at_peak_coarse_over_phi_init']:.3f} phi_init (windows of {res['coarse_window_steps']} steps, "
