@@ -39,7 +39,6 @@ import json
 import math
 import os
 import time
-from typing import ClassVar
 
 import attrs
 
@@ -197,19 +196,10 @@ def _nearest(table: dict, n: int):
 
 def start_filling_factor(cfg) -> float:
     """phi of the cube the compression starts from, built exactly as ``scene.build_simulation`` builds it."""
-    import numpy as np
+    from ..physics import filling_factor
+    from .scene import start_cube
 
-    from ..aggregates import generate_bcca
-    from .scene import first_contact_edge
-
-    model = cfg.model()
-    agg = generate_bcca(cfg.n, cfg.radius, seed=cfg.seed, material=cfg.material)
-    x = np.array(agg.positions)
-    reach = model.interaction_range()
-    edge = float(np.ptp(x, axis=0).max()) + 2.0 * cfg.radius + 2.0 * reach
-    if cfg.compression_start == "first_contact":
-        edge = first_contact_edge(x, reach, edge) * (1.0 + 1e-3)
-    return cfg.n * 4.0 / 3.0 * math.pi * cfg.radius**3 / edge**3
+    return float(filling_factor(cfg.n, cfg.radius, start_cube(cfg)[2] ** 3))
 
 
 def compression_steps(cfg, phi_start: float, grid: int = 100) -> int:

@@ -42,13 +42,11 @@ def first_contact_edge(positions, reach: float, edge: float, rel_tol: float = 1e
     return hi
 
 
-def build_simulation(cfg, observers):
-    """The BCCA of ``cfg`` (n, radius, seed, material), centred in a compressing periodic cube."""
-    from .. import Simulation
+def start_cube(cfg, model=None):
+    """(the BCCA of ``cfg``, its positions, the edge of the cube the compression starts from)."""
     from ..aggregates import generate_bcca
-    from ..boundary.periodic import CompressingPeriodic
 
-    model = cfg.model()
+    model = cfg.model() if model is None else model
     agg = generate_bcca(cfg.n, cfg.radius, seed=cfg.seed, material=cfg.material)
     x = np.array(agg.positions)
     reach = model.interaction_range()
@@ -56,6 +54,16 @@ def build_simulation(cfg, observers):
     if cfg.compression_start == "first_contact":
         # a hair above the touching edge; the margin keeps the cell list's skin from mattering
         edge = first_contact_edge(x, reach, edge) * (1.0 + 1e-3)
+    return agg, x, edge
+
+
+def build_simulation(cfg, observers):
+    """The BCCA of ``cfg`` (n, radius, seed, material), centred in a compressing periodic cube."""
+    from .. import Simulation
+    from ..boundary.periodic import CompressingPeriodic
+
+    model = cfg.model()
+    agg, x, edge = start_cube(cfg, model)
     boundary = CompressingPeriodic((edge, edge, edge))
     return Simulation(x, model=model, boundary=boundary, contacts=agg.contacts, observers=observers,
                       threads=cfg.threads)
