@@ -74,9 +74,7 @@ class Compress(Protocol):
     def _strain_rate(self, sim):
         tc = sim.model.collision_time()
         rate = self.rate / tc
-        beta = self.max_speed_ratio
-        if self.spanning_speed_ratio is not None and self.spanning_phi > 0:
-            beta = self.spanning_speed_ratio if beta is None else min(beta, self.spanning_speed_ratio)
+        beta = self.cap(self.max_speed_ratio, self.spanning_speed_ratio, self.spanning_phi > 0)
         if beta is not None:
             cs = float(sim.model.network_sound_speed(sim.filling_factor()))
             rate = min(rate, 2.0 * beta * cs / _edges(sim)[0])
@@ -90,12 +88,16 @@ class Compress(Protocol):
         return 0.022 * (n / 1024) ** -0.7
 
     @staticmethod
+    def cap(max_speed_ratio, spanning_speed_ratio, spanning: bool):
+        """The face-speed cap in force: beta, or min(beta, beta_s) once the network spans (None: no cap)."""
+        if spanning_speed_ratio is None or not spanning:
+            return max_speed_ratio
+        return spanning_speed_ratio if max_speed_ratio is None else min(max_speed_ratio, spanning_speed_ratio)
+
+    @staticmethod
     def speed_ratio_at(phi, n, max_speed_ratio, spanning_speed_ratio):
         """The face-speed cap beta in force at ``phi`` (predictions; the stage itself detects spanning)."""
-        beta = max_speed_ratio
-        if spanning_speed_ratio is not None and phi >= Compress.spanning_phi_estimate(n):
-            beta = spanning_speed_ratio if beta is None else min(beta, spanning_speed_ratio)
-        return beta
+        return Compress.cap(max_speed_ratio, spanning_speed_ratio, phi >= Compress.spanning_phi_estimate(n))
 
     def _check_spanning(self, sim):
         """Record the first update at which the contact network spans the box (a graph search,
