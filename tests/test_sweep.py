@@ -247,3 +247,14 @@ def test_dask_local_cluster_gives_the_same_table(tiny, tmp_path):
     res = run_sweep(load_grid(grid), tmp_path / "dask", workers=2, dask="local", stream=io.StringIO())
     assert res["done"] == 12 and res["failed"] == 1
     assert _table(tmp_path / "dask") == ref
+
+
+def test_with_seeds_keeps_the_hashes_and_names_a_missing_seed():
+    g = load_grid("fig5_phi")
+    part = g.with_seeds([1, 3])
+    assert {r["seed"] for r in part.runs} == {1, 3}
+    # the same runs as in the whole grid: a later sweep of the whole grid skips them
+    assert {run_hash(r) for r in part.runs} == {run_hash(r) for r in g.runs if r["seed"] in (1, 3)}
+    assert len(part.runs) == sum(r["seed"] in (1, 3) for r in g.runs)
+    with pytest.raises(GridError, match=r"--seeds \[99\] not in the grid"):
+        g.with_seeds([1, 99])

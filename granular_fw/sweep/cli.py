@@ -17,6 +17,8 @@ def _cmd_sweep(args):
         grids = [load_grid(find_grid("quick"))]
     else:
         grids = [load_grid(g, quick=args.quick) for g in args.grid]
+    if args.seeds:
+        grids = [g.with_seeds(args.seeds) for g in grids]
     grid = union(grids)
     out = args.out or os.path.join("sweeps", grids[0].name if len(grids) == 1 else "all")
     workers = args.workers or os.cpu_count() or 1
@@ -92,6 +94,8 @@ def register(sub):
     sp.add_argument("--dask", metavar="local|tcp://HOST:PORT", help="run on dask.distributed instead")
     sp.add_argument("--h5md", action="store_true", help="keep each run's H5MD file in DIR/h5md/")
     sp.add_argument("--quick", action="store_true", help="apply the grid's [quick] overrides; alone: grids/quick.toml")
+    sp.add_argument("--seeds", type=int, nargs="+", help="only these of the grid's seeds (a later sweep of the "
+                    "same grid and --out runs the rest)")
     sp.add_argument("--checkpoint-every", type=int, help="checkpoint interval [steps] (default 100000)")
     sp.add_argument("--skip-failed", action="store_true", help="do not retry runs that failed before")
     sp.add_argument("--dry-run", action="store_true", help="print the runs left and their estimated cost")

@@ -243,6 +243,16 @@ class Grid:
     def checkpoint_every(self):
         return self.options.get("checkpoint_every")
 
+    def with_seeds(self, seeds) -> "Grid":
+        """The runs of these seeds only (``sweep --seeds``: the first seeds now, the rest in a later sweep
+        of the same grid, which skips what is done). The run hashes do not change."""
+        seeds = [int(s) for s in seeds]
+        have = sorted({r["seed"] for r in self.runs})
+        missing = sorted(set(seeds) - set(have))
+        if missing:
+            raise GridError(f"{self.name}: --seeds {missing} not in the grid; its seeds are {have}")
+        return attrs.evolve(self, runs=[r for r in self.runs if r["seed"] in seeds])
+
 
 def load_grid(path, quick: bool = False) -> Grid:
     """Read and expand a grid file. ``path`` may also name a grid of the repository's ``grids/`` folder."""
