@@ -53,6 +53,9 @@ ROWS = {
     "xi_2A_seed_3": {"critical_rolling_displacement": 2e-10, "seed": 3},
     "xi_32A_seed_2": {"critical_rolling_displacement": 32e-10, "seed": 2},
     "xi_32A_seed_3": {"critical_rolling_displacement": 32e-10, "seed": 3},
+    # is the xi_crit trend at N = 1024 a finite-size effect (a handful of load-bearing chains)?
+    "xi_32A_n4096": {"critical_rolling_displacement": 32e-10, "n": 4096},
+    "xi_2A_n4096": {"critical_rolling_displacement": 2e-10, "n": 4096},
     "r0_0.9um_seed_2": {"radius": 0.9e-6, "seed": 2},
     "r0_0.9um_seed_3": {"radius": 0.9e-6, "seed": 3},
     # T19 stretched at v_b = 10 cm/s throughout: 0.41 c_s,eff at r0 = 0.9 um, 0.64 c_s,eff for silicate
