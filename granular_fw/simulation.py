@@ -1,4 +1,5 @@
-"""Simulation: particle state + contact model + boundary + integrator + observers.
+"""Simulation: a :class:`~granular_fw.state.State` (particles, contacts, box, running totals) and its
+:class:`~granular_fw.operations.Operations` (contact model, integrator, boundary, observers).
 
 A scene takes a few lines::
 
@@ -21,15 +22,14 @@ import numpy as np
 
 from . import checks, registry
 from . import physics
-from .atomic import atomic_h5
 from .boundary.base import Boundary
 from .contact.base import ContactModel
 from .engine import builder
 from .integrate.base import Integrator
 from .observe.base import Observer
-from .preflight import verify_checksum, write_checksum
-
-CHECKPOINT_VERSION = 1
+from .io.checkpoint import CHECKPOINT_VERSION, read_checkpoint, write_checkpoint
+from .operations import Operations
+from .state import ContactList, Particles, State, Totals
 
 
 def _array(name, value, n, default=0.0):
@@ -66,25 +66,22 @@ class Simulation:
     def __init__(self, positions, velocities=None, spins=None, *, model="jkr_dt", boundary="open",
                  integrator="velocity_verlet", observers=(), dt=None, effects=None, contacts=None,
                  skin=None, threads=None, parallel=None):
-        self.model = registry.resolve("contact_models", model, ContactModel)
-        self.boundary = registry.resolve("boundaries", boundary, Boundary)
-        self.integrator = registry.resolve("integrators", integrator, Integrator)
-        self.observers = [registry.resolve("observers", o, Observer) for o in observers]
+        self.operations = Operations(
+            model=registry.resolve("contact_models", model, ContactModel),
+            integrator=registry.resolve("integrators", integrator, Integrator),
+            boundary=registry.resolve("boundaries", boundary, Boundary),
+            observers=[registry.resolve("observers", o, Observer) for o in observers],
+        )
         x = np.array(positions, dtype=np.float64, copy=True)
         if x.ndim != 2 or x.shape[1] != 3 or x.shape[0] < 1:
             raise ValueError(f"positions must have shape (N, 3) with N >= 1, got {x.shape}")
         if not np.all(np.isfinite(x)):
             raise ValueError("positions contain NaN or inf")
         n = x.shape[0]
-        self.x = np.ascontiguousarray(x)
-        self.v = _array("velocities", velocities, n)
-        self.w = _array("spins", spins, n)
-        self.f = np.zeros((n, 3))
-        self.tau = np.zeros((n, 3))
-        self.rot = np.zeros((n, 3))
-        self.disp = np.zeros((n, 3))
+        particles = Particles.at_rest(np.ascontiguousarray(x), _array("velocities", velocities, n),
+                                      _array("spins", spins, n))
         self.effects = self._choose_effects(effects)
-        self.dt = self.integrator.check_dt(self.model.default_dt() if dt is None else float(dt), self.model)
+        dt = self.integrator.check_dt(self.model.default_dt() if dt is None else float(dt), self.model)
         r0 = self.model.radius
         self.skin = 0.3 * r0 if skin is None else float(skin)
         if not (self.skin > 0 and math.isfinite(self.skin)):
@@ -92,28 +89,17 @@ class Simulation:
         self.rc = self.model.interaction_range() + self.skin
         self.threads = threads
         self.parallel = (n >= 2048) if parallel is None else bool(parallel)
-        self.box = np.ascontiguousarray(self.boundary.initial_box(self.x), dtype=np.float64)
-        self.box_ref = self.box.copy()
-        self.counters = np.zeros(4, dtype=np.int64)
-        self.time = 0.0
+        box = np.ascontiguousarray(self.boundary.initial_box(particles.x), dtype=np.float64)
         self.channels = frozenset().union(*(o.channels for o in self.observers)) if self.observers else frozenset()
         self.ledger_on = "ledger" in self.channels
         self.virial_on = "virial" in self.channels
-        nd = len(self.model.dissipation_channels)
-        self.diss_total = np.zeros(max(nd, 1))
-        self.work = np.zeros(builder.WORK_SIZE)
-        self.accum = np.zeros(builder.ACCUM_SIZE)
-        nh = max(len(self.model.history_fields), 1)
-        self.pi = np.zeros(0, dtype=np.int32)
-        self.pj = np.zeros(0, dtype=np.int32)
-        self.pstart = np.zeros(n + 1, dtype=np.int64)
-        self.touching = np.zeros(0, dtype=np.int8)
-        self.hist = np.zeros((0, nh))
-        self.fc = np.zeros((0, 3))
-        self.ti = np.zeros((0, 3))
-        self.tj = np.zeros((0, 3))
-        self.inc_start = np.zeros(n + 1, dtype=np.int64)
-        self.inc = np.zeros(0, dtype=np.int64)
+        self.state = State(
+            particles=particles,
+            contacts=ContactList.empty(n, len(self.model.history_fields)),
+            box=box, box_ref=box.copy(),
+            totals=Totals.zero(len(self.model.dissipation_channels), builder.WORK_SIZE, builder.ACCUM_SIZE),
+            time=0.0, dt=dt,
+        )
         self._wrap_initial()
         # refuse inputs the model cannot integrate (coincident or deeply overlapping monomers, dt or k_n
         # past their stability bounds) and warn where the physics leaves its validity (docs/hard_cases.md)
@@ -197,9 +183,8 @@ class Simulation:
 
     def _rebuild(self):
         try:
-            (self.pi, self.pj, self.pstart, self.touching, self.hist, self.fc, self.ti, self.tj,
-             self.inc_start, self.inc) = self._rebuild_fn(self.x, self.box, self.rc, self.pi, self.pj, self.pstart,
-                                                          self.touching, self.hist, self.fc, self.ti, self.tj)
+            c = self.state.contacts
+            c.replace(self._rebuild_fn(self.x, self.box, self.rc, *c.rebuild_inputs()))
         except ValueError:
             # the neighbour build refuses inf/NaN positions (what an unstable step leaves): say why
             self._check_finite()
@@ -215,13 +200,15 @@ class Simulation:
         if self.threads is not None:
             numba.set_num_threads(int(self.threads))
         m = self.model
+        st = self.state
+        p, c, t = st.particles, st.contacts, st.totals
         remaining = int(nsteps)
         while True:
             done, stopped = self._advance(
-                remaining, phase, self.dt, self._params, self.x, self.v, self.w, self.f, self.tau,
-                self.rot, self.disp, 1.0 / m.mass, 1.0 / m.moment_of_inertia, m.mass, self.box, self.box_ref,
-                self.skin, self.pi, self.pj, self.touching, self.hist, self.fc, self.ti,
-                self.tj, self.inc_start, self.inc, self.diss_total, self.work, self.accum, self.counters,
+                remaining, phase, st.dt, self._params, p.x, p.v, p.w, p.f, p.tau, p.rot, p.disp,
+                1.0 / m.mass, 1.0 / m.moment_of_inertia, m.mass, st.box, st.box_ref, self.skin,
+                c.pi, c.pj, c.touching, c.hist, c.fc, c.ti, c.tj, c.inc_start, c.inc,
+                t.diss_total, t.work, t.accum, t.counters,
             )
             remaining -= done
             if not stopped:
@@ -239,14 +226,8 @@ class Simulation:
         self.counters[builder.C_REBUILDS] = -1
         self._rebuild()
         if self._seed is not None and len(self._seed):
-            a = np.minimum(self._seed[:, 0], self._seed[:, 1])
-            b = np.maximum(self._seed[:, 0], self._seed[:, 1])
-            for i, j in zip(a, b):
-                lo, hi = self.pstart[i], self.pstart[i + 1]
-                q = lo + np.searchsorted(self.pj[lo:hi], j)
-                if q >= hi or self.pj[q] != j:
-                    raise ValueError(f"seeded contact ({i}, {j}) is farther apart than the interaction range")
-                self.touching[q] = 2  # the pair kernel creates it (pointers along n_c) at the force pass
+            # the pair kernel creates them (pointers along n_c) at the force pass
+            self.state.contacts.mark_created(self._seed)
         self._call(0, 2)
         self._primed = True
         for o in self.observers:
@@ -289,16 +270,11 @@ class Simulation:
     # ------------------------------------------------------------------ queries
     def contacts(self) -> np.ndarray:
         """(M, 2) touching pairs."""
-        sel = self.touching != 0
-        return np.stack([self.pi[sel], self.pj[sel]], axis=1).astype(np.int64)
+        return self.state.contacts.pairs()
 
     def contact_history(self) -> dict:
         """Touching pairs with their named history columns."""
-        sel = self.touching != 0
-        out = {"i": self.pi[sel].copy(), "j": self.pj[sel].copy()}
-        for c, name in enumerate(self.model.history_fields):
-            out[name] = self.hist[sel, c].copy()
-        return out
+        return self.state.contacts.history(self.model.history_fields)
 
     def separations(self, pairs) -> np.ndarray:
         """Minimum-image x_i - x_j for index pairs."""
@@ -355,60 +331,39 @@ class Simulation:
         return m.mass * np.cross(self.x, self.v).sum(axis=0) + m.moment_of_inertia * self.w.sum(axis=0)
 
     # ------------------------------------------------------------------ checkpoints
-    _STATE = ("x", "v", "w", "f", "tau", "rot", "disp", "box", "box_ref", "counters", "pi", "pj", "pstart",
-              "touching", "hist", "fc", "ti", "tj", "inc_start", "inc", "diss_total", "work", "accum")
-
     def checkpoint(self, path, extra: dict | None = None, observers: bool = True) -> None:
-        """Write the full state (contact history included) atomically: temp file, fsync, rename.
+        """Write the full state (contact history included) atomically (``granular_fw.io.checkpoint``).
         ``observers=False`` leaves out the observers' records (a reusable initial state)."""
         self.prime()
-
-        def write(h):
-            h.attrs["version"] = CHECKPOINT_VERSION
-            h.attrs["dt"] = self.dt
-            h.attrs["time"] = self.time
-            h.attrs["model"] = self.model.describe()
-            for name in self._STATE:
-                h.create_dataset(name, data=getattr(self, name))
-            for i, o in enumerate(self.observers if observers else ()):
-                g = h.create_group(f"observer_{i}")
-                for k, v in o.state_dict().items():
-                    g.create_dataset(k, data=np.asarray(v))
-            if extra:
-                g = h.create_group("extra")
-                for k, v in extra.items():
-                    g.attrs[k] = v
-            write_checksum(h)  # restore() refuses a file whose data no longer match
-            h.flush()
-
-        atomic_h5(path, write)
+        write_checkpoint(path, self.state, model_description=self.model.describe(),
+                         observers=self.observers if observers else (), extra=extra)
 
     def restore(self, path) -> dict:
         """Load a checkpoint written by :meth:`checkpoint` into this (identically configured) scene."""
-        import h5py
-
-        with h5py.File(path, "r") as h:
-            verify_checksum(h, what=f"checkpoint {os.fspath(path)!r}")
-            if h.attrs["version"] != CHECKPOINT_VERSION:
-                raise ValueError(f"checkpoint version {h.attrs['version']} is not supported")
-            if h["x"].shape != self.x.shape:
-                raise ValueError(f"checkpoint has {h['x'].shape[0]} particles, this scene {self.n}")
-            for name in self._STATE:
-                setattr(self, name, np.ascontiguousarray(h[name][()]))
-            self.dt = float(h.attrs["dt"])
-            self.time = float(h.attrs["time"])
-            self._t0, self._s0 = self.time, self.step
-            for i, o in enumerate(self.observers):
-                g = h.get(f"observer_{i}")
-                if g is not None:
-                    o.load_state_dict({k: g[k][()] for k in g})
-            extra = dict(h["extra"].attrs) if "extra" in h else {}
+        extra = read_checkpoint(path, self.state, self.observers)
+        self._t0, self._s0 = self.time, self.step
         if self._advance is None:
             self._build()
         self._primed = True
         for o in self.observers:
             o.attach(self)
         return extra
+
+
+def _delegate(group, name, doc):
+    """``sim.<name>`` reads and writes ``sim.state.<group>.<name>`` (the arrays stay where they were)."""
+    if group is None:
+        return property(lambda self: getattr(self.state, name),
+                        lambda self, v: setattr(self.state, name, v), doc=doc)
+    return property(lambda self: getattr(getattr(self.state, group), name),
+                    lambda self, v: setattr(getattr(self.state, group), name, v), doc=doc)
+
+
+for _name, _group in State.SCHEMA + (("time", None), ("dt", None)):
+    setattr(Simulation, _name, _delegate(_group, _name, f"``state.{_group + '.' if _group else ''}{_name}``"))
+for _name in ("model", "integrator", "boundary", "observers"):
+    setattr(Simulation, _name, property(lambda self, _n=_name: getattr(self.operations, _n),
+                                        doc=f"``operations.{_name}``"))
 
 
 def _pair_kernel(model, effects, ledger):
