@@ -22,6 +22,9 @@ with the test that checks each on both sides, are in ``docs/hard_cases.md``.
 * :func:`check_scene` -- all of the above, for ``Simulation.__init__``; ``with checks.disabled():``
   turns it off (to run a scene past a bound on purpose, e.g. to show what the bound prevents).
 
+The energetics of a JKR-DT pair that the checks compare against (:func:`sticking_velocity`,
+:func:`peak_overlap`) are in ``jkr_impact.py`` and re-exported here.
+
 Derivation of the damping bound. The damping force at the force pass of step n+1 is c (delta_{n+1} -
 delta_n) / dt = c v_{n+1/2} (the backward difference of the overlap is the half-step velocity), so a
 normal mode with damping eigenvalue lambda c / m0 and stiffness eigenvalue lambda k / m0 obeys
@@ -41,6 +44,10 @@ import math
 import warnings
 
 import numpy as np
+
+# the energetics of a JKR-DT pair (sticking velocity, peak of an impact) live in jkr_impact.py
+from .jkr_impact import X_BREAK, X_TOUCH  # noqa: F401  (re-exported: the old import path)
+from .jkr_impact import _jkr, _omega_n, peak_overlap, sticking_velocity
 
 __all__ = [
     "ModelValidityWarning",
@@ -73,10 +80,6 @@ OMEGA_DT_WARN = 0.5
 ADHESION_STEP_LIMIT = 1.0
 #: contacts per monomer assumed by the damping warning (a compressed aggregate at phi ~ 0.5)
 DEFAULT_COORDINATION = 6
-#: sqrt(a/a0) at delta = 0 on the stable branch: 3x^4 - 2x = 0
-X_TOUCH = (2.0 / 3.0) ** (1.0 / 3.0)
-#: sqrt(a/a0) at the breaking point delta = -delta_c
-X_BREAK = 6.0 ** (-1.0 / 3.0)
 #: pairs named in an error message
 MAX_NAMED = 10
 
@@ -89,80 +92,7 @@ class NumericalResolutionWarning(UserWarning):
     """The time step does not resolve part of the scene's dynamics (or is near its stability limit)."""
 
 
-# ------------------------------------------------------------------------------------------ JKR helpers
-def _jkr(model):
-    """The JKR-DT constants of ``model``, or None for a model that is not JKR-DT."""
-    from .contact.jkr_dt import JKRDominikTielens
-
-    return model.constants if isinstance(model, JKRDominikTielens) else None
-
-
-def _u_energy(c, x):
-    """U_N [J] at sqrt(a/a0) = x (zero when separated), docs/model.md."""
-    u = x * x
-    return 4.0 * 6.0 ** (1.0 / 3.0) * c.critical_force * c.delta_c * (0.8 * u**5 - (4.0 / 3.0) * u**3.5 + u * u / 3.0)
-
-
-def _overlap(c, x):
-    return c.delta0 * (3.0 * x**4 - 2.0 * x)
-
-
-def _stiffness(c, x):
-    """dF_N / d delta [N/m] at x: 4 F_c (6x^5 - 3x^2) / (delta0 (12 x^3 - 2))."""
-    return 4.0 * c.critical_force * (6.0 * x**5 - 3.0 * x * x) / (c.delta0 * (12.0 * x**3 - 2.0))
-
-
-def _omega_n(c):
-    """omega_N = sqrt(1.2 F_c / (delta0 mu)), mu = m0 / 2: the pair's normal frequency at equilibrium."""
-    return math.sqrt(2.0 * _stiffness(c, 1.0) / c.mass)
-
-
-def sticking_velocity(model) -> float:
-    """Relative speed [m/s] below which a head-on pair sticks, for k_n = 0, from the model's energetics.
-
-    The contact is made at delta = 0, where U_N = -0.846614 F_c delta_c (the snap-in energy is
-    dissipated, so the kinetic energy is unchanged); it breaks at delta = -delta_c, U_N = +4/45 F_c
-    delta_c. Escape needs (1/4) m0 v^2 >= (4/45 + 0.846614) F_c delta_c:
-    v_stick = sqrt(3.74223 F_c delta_c / m0) (ice 5.95 m/s, silicate 0.110 m/s). Damping raises it
-    (k_n = 0.01: +7 %); ``tests/test_hard_cases.py`` measures it by bisection.
-    """
-    c = _jkr(model)
-    if c is None:
-        raise TypeError(f"sticking_velocity needs a JKR-DT model, got {type(model).__name__}")
-    de = _u_energy(c, X_BREAK) - _u_energy(c, X_TOUCH)  # = (4/45 + 0.846614) F_c delta_c
-    return math.sqrt(4.0 * de / c.mass)
-
-
-def peak_overlap(model, relative_speed) -> dict:
-    """Peak of a head-on impact at ``relative_speed`` [m/s] without damping (an upper bound).
-
-    Energy balance on the JKR curve: U_N(x_max) = U_N(x at delta = 0) + m0 v^2 / 4. Returns
-    ``delta`` [m], ``strain`` = delta / R, ``contact_radius`` a [m], ``stiffness`` dF/d delta [N/m] and
-    ``omega`` = sqrt(2 k / m0) [rad/s] at the peak.
-    """
-    c = _jkr(model)
-    if c is None:
-        raise TypeError(f"peak_overlap needs a JKR-DT model, got {type(model).__name__}")
-    v = abs(float(relative_speed))
-    target = _u_energy(c, X_TOUCH) + 0.25 * c.mass * v * v
-    lo, hi = 1.0, 2.0  # U_N increases for x > 1 (the equilibrium)
-    while _u_energy(c, hi) < target:
-        lo, hi = hi, 2.0 * hi
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if _u_energy(c, mid) < target:
-            lo = mid
-        else:
-            hi = mid
-        if hi - lo <= 1e-14 * hi:
-            break
-    x = 0.5 * (lo + hi)
-    k = _stiffness(c, x)
-    delta = _overlap(c, x)
-    return dict(delta=delta, strain=delta / c.reduced_radius, contact_radius=c.a0 * x * x, stiffness=k,
-                omega=math.sqrt(2.0 * k / c.mass), x=x)
-
-
+# ----------------------------------------------------------------------------------------------- bounds
 def damping_bound(model, dt, coordination=1) -> float:
     """Largest stable damping coefficient k_n at step ``dt`` for a monomer with ``coordination``
     contacts: (t_c / dt) (1/z - (omega_N dt)^2 / 4) (module docstring). z = 1 is the contact pair."""
