@@ -56,6 +56,9 @@ ROWS = {
     # is the xi_crit trend at N = 1024 a finite-size effect (a handful of load-bearing chains)?
     "xi_32A_n4096": {"critical_rolling_displacement": 32e-10, "n": 4096},
     "xi_2A_n4096": {"critical_rolling_displacement": 2e-10, "n": 4096},
+    # or a rate effect of v_b = 0.2 c_s,eff (c_s,eff ~ xi^1/2)? T19's own 10 cm/s for both
+    "xi_32A_vb_10cm": {"critical_rolling_displacement": 32e-10, "boundary_speed": 0.1},
+    "xi_2A_vb_10cm": {"critical_rolling_displacement": 2e-10, "boundary_speed": 0.1},
     "r0_0.9um_seed_2": {"radius": 0.9e-6, "seed": 2},
     "r0_0.9um_seed_3": {"radius": 0.9e-6, "seed": 3},
     # T19 stretched at v_b = 10 cm/s throughout: 0.41 c_s,eff at r0 = 0.9 um, 0.64 c_s,eff for silicate
