@@ -26,6 +26,7 @@ from .boundary.base import Boundary
 from .contact.base import ContactModel
 from .engine import builder
 from .integrate.base import Integrator
+from .observe import reducers
 from .observe.base import Observer
 from .io.checkpoint import CHECKPOINT_VERSION, read_checkpoint, write_checkpoint
 from .operations import Operations
@@ -93,11 +94,17 @@ class Simulation:
         self.channels = frozenset().union(*(o.channels for o in self.observers)) if self.observers else frozenset()
         self.ledger_on = "ledger" in self.channels
         self.virial_on = "virial" in self.channels
+        # per-contact sums the observers declare (observe/reducers.py): compiled in only when declared
+        self.reducers = reducers.declared(self.observers)
+        self._reducer_slots, start = {}, builder.ACCUM_SIZE
+        for r in self.reducers:
+            self._reducer_slots[r.name] = (start, r.size)
+            start += r.size
         self.state = State(
             particles=particles,
             contacts=ContactList.empty(n, len(self.model.history_fields)),
             box=box, box_ref=box.copy(),
-            totals=Totals.zero(len(self.model.dissipation_channels), builder.WORK_SIZE, builder.ACCUM_SIZE),
+            totals=Totals.zero(len(self.model.dissipation_channels), builder.WORK_SIZE, start),
             time=0.0, dt=dt,
         )
         self._wrap_initial()
@@ -177,7 +184,7 @@ class Simulation:
         pair = _pair_kernel(self.model, self.effects, self.ledger_on)
         self._advance, self._rebuild_fn = builder.build_advance(
             pair, first_half, second_half, advance_box, wrap, len(self.model.dissipation_channels),
-            self.virial_on, self.ledger_on, self.model.uses_relative_velocity, self.parallel,
+            self.virial_on, self.ledger_on, self.model.uses_relative_velocity, self.parallel, self.reducers,
         )
         self._params = self.model.params()
 
@@ -321,6 +328,15 @@ class Simulation:
         vir = a[builder.A_VIR:builder.A_VIR + 9].reshape(3, 3)
         kin = a[builder.A_KIN:builder.A_KIN + 9].reshape(3, 3)
         return vir + kin, int(a[builder.A_COUNT])
+
+    def reducer_totals(self, name: str) -> np.ndarray:
+        """Running totals of a declared reducer (``ContactReducer.name``): the sum over steps of its
+        per-step sums over touching pairs. Never reset; an observer differences two readings."""
+        if name not in self._reducer_slots:
+            raise KeyError(f"no reducer {name!r} declared by this scene's observers; declared: "
+                           f"{sorted(self._reducer_slots)}")
+        a, k = self._reducer_slots[name]
+        return self.state.totals.accum[a:a + k].copy()
 
     def linear_momentum(self):
         return self.model.mass * self.v.sum(axis=0)

@@ -35,8 +35,8 @@ from .energy import build_energy_pass  # noqa: F401  (re-exported: Simulation bu
 from .neighbor import incidence, make_neighbor, minimum_image  # noqa: F401  (re-exported)
 
 from .layout import *  # noqa: F401,F403  (CHUNK and the counters / work / accum layouts)
-from .layout import A_COUNT, A_KIN, A_KIN_LAST, A_VIR, A_VIR_LAST, CHUNK, C_STEP, C_REBUILDS, W_BOUNDARY, W_DL, W_EKJ, W_SX, W_SY, W_SZ
-from .passes import Passes, build_passes  # noqa: F401  (re-exported: the benchmarks time them)
+from .layout import ACCUM_SIZE, A_COUNT, A_KIN, A_KIN_LAST, A_VIR, A_VIR_LAST, CHUNK, C_STEP, C_REBUILDS, W_BOUNDARY, W_DL, W_EKJ, W_SX, W_SY, W_SZ
+from .passes import RED_COLUMN, Passes, build_passes  # noqa: F401  (re-exported: the benchmarks time them)
 
 
 def _rebuild_impl(x, box, rc, pi, pj, pstart, touching, hist, fc, ti, tj):
@@ -102,15 +102,19 @@ def _first_half_done(work, part_n, npc, box, box_ref, L0, L1, L2):
 
 @functools.cache
 def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, virial, ledger, uses_velocity,
-                  parallel=True):
+                  parallel=True, reducers=()):
+    """The compiled step (see the module docstring) and its rebuild. ``reducers``: the ContactReducer
+    classes observers declare; their running totals follow the fixed layout in ``accum`` (from
+    ``ACCUM_SIZE``, in the order given)."""
     VIRIAL = bool(virial)
+    NRED = sum(r.size for r in reducers)
     LEDGER = bool(ledger)
     ND = max(int(n_diss), 1)
 
     # small scenes run serial: a parallel region costs ~10 us to launch, more than their whole step
     PAR = bool(parallel)
     pair_chunk, first_only, gather_only, gather_second, gather_second_first = build_passes(
-        pair, first_half, second_half, wrap, n_diss, virial, ledger, uses_velocity)
+        pair, first_half, second_half, wrap, n_diss, virial, ledger, uses_velocity, tuple(reducers))
 
     def advance(nsteps, phase, dt, p, x, v, w, f, tau, rot, disp, inv_m, inv_I, mass, box, box_ref,
                 skin, pi, pj, touching, hist, fc, ti, tj, inc_start, inc,
@@ -132,7 +136,7 @@ def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, viri
         # (arrays made here are not borrowed: numba frees a local after its last use)
         part_n = np.zeros((npc, 10))
         part_d = np.zeros((max(nch, 1), ND))
-        part_v = np.zeros((max(nch, 1), 12))
+        part_v = np.zeros((max(nch, 1), RED_COLUMN + NRED))
         x = borrowed(x)
         v = borrowed(v)
         w = borrowed(w)
@@ -214,6 +218,12 @@ def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, viri
                 work[W_SX] = sx
                 work[W_SY] = sy
                 work[W_SZ] = sz
+            if NRED > 0 and not first:
+                for q in range(NRED):
+                    acc = 0.0
+                    for c in range(nch):
+                        acc += part_v[c, RED_COLUMN + q]
+                    accum[ACCUM_SIZE + q] += acc
             if VIRIAL:
                 for q in range(9):
                     acc = 0.0
@@ -267,5 +277,6 @@ def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, viri
         return done, False
 
     _BUILDS[0] += 1
-    advance.__name__ = advance.__qualname__ = f"advance_{_BUILDS[0]}_{'v' if VIRIAL else ''}{'l' if LEDGER else ''}{'p' if PAR else 's'}"
+    advance.__name__ = advance.__qualname__ = (f"advance_{_BUILDS[0]}_{'v' if VIRIAL else ''}{'l' if LEDGER else ''}"
+                                               f"{'r' if NRED else ''}{'p' if PAR else 's'}")
     return njit(parallel=PAR)(advance), make_rebuild(PAR)

@@ -93,9 +93,12 @@ def _particle_chunk(GATHER, SECOND, FIRST, VIRIAL, first_half, second_half, wrap
     return njit(particle_chunk)
 
 
-def _pair_chunk(pair, VIRIAL, LEDGER, USES_VEL, ND):
-    """One chunk of the pair list: the pair kernel, the virial and the boundary-work partials."""
+def _pair_chunk(pair, VIRIAL, LEDGER, USES_VEL, ND, reduce=None, NRED=0):
+    """One chunk of the pair list: the pair kernel, the virial and the boundary-work partials, and the
+    observers' declared reducers (``reduce``: their chained kernels, ``NRED`` sums from column
+    ``RED_COLUMN`` of ``part_v``; none compiled when none is declared)."""
     register_rows = _register_rows(ND)
+    RED = reduce is not None and NRED > 0
 
     def pair_chunk(c, first, p, x, v, rot, box, pi, pj, touching, hist, fc, ti, tj, dt, part_d, part_v):
         npair = pi.shape[0]
@@ -114,6 +117,9 @@ def _pair_chunk(pair, VIRIAL, LEDGER, USES_VEL, ND):
         s9 = 0.0
         s10 = 0.0
         s11 = 0.0
+        if RED:
+            for q in range(RED_COLUMN, RED_COLUMN + NRED):
+                part_v[c, q] = 0.0
         for k in range(c * CHUNK, min(npair, (c + 1) * CHUNK)):
             i = pi[k]
             j = pj[k]
@@ -148,6 +154,8 @@ def _pair_chunk(pair, VIRIAL, LEDGER, USES_VEL, ND):
                     s9 += m0 * fc[k, 0]
                     s10 += m1 * fc[k, 1]
                     s11 += m2 * fc[k, 2]
+                if RED:
+                    reduce(k, dx, dy, dz, fc, ti, tj, hist, part_v, c)
         for q in range(diss.shape[1]):
             part_d[c, q] = diss[0, q]
         if VIRIAL:
@@ -171,15 +179,21 @@ def _pair_chunk(pair, VIRIAL, LEDGER, USES_VEL, ND):
 Passes = collections.namedtuple("Passes", "pair_chunk first_only gather_only gather_second gather_second_first")
 
 
+RED_COLUMN = 12  # part_v: 9 virial sums, 3 boundary-work sums, then the declared reducers' sums
+
+
 @functools.cache
-def build_passes(pair, first_half, second_half, wrap, n_diss, virial, ledger, uses_velocity):
+def build_passes(pair, first_half, second_half, wrap, n_diss, virial, ledger, uses_velocity, reducers=()):
     """The compiled bodies of the step's loops, one chunk per call (``advance`` runs them in its
     parallel regions; the benchmarks time them alone).
 
     ``pair_chunk(c, first, p, x, v, rot, box, pi, pj, touching, hist, fc, ti, tj, dt, part_d, part_v)``;
     the particle passes ``(c, x, v, w, f, tau, rot, disp, inv_m, inv_I, dt, box, inc_start, inc, touching,
     fc, ti, tj, part_n)``: first half alone (a call's first step), gather alone (initial forces), gather
-    + second half (a call's last step), gather + second half + the next step's first half (the rest)."""
+    + second half (a call's last step), gather + second half + the next step's first half (the rest).
+    ``reducers``: the ContactReducer classes the observers declare (observe/reducers.py)."""
+    from ..observe.reducers import chain
+
     VIRIAL = bool(virial)
     LEDGER = bool(ledger)
     ND = max(int(n_diss), 1)
@@ -188,7 +202,8 @@ def build_passes(pair, first_half, second_half, wrap, n_diss, virial, ledger, us
     second_half = inlined(second_half)
     wrap = inlined(wrap)
     return Passes(
-        _pair_chunk(pair, VIRIAL, LEDGER, bool(uses_velocity), ND),
+        _pair_chunk(pair, VIRIAL, LEDGER, bool(uses_velocity), ND, chain(tuple(reducers), RED_COLUMN),
+                    sum(r.size for r in reducers)),
         _particle_chunk(False, False, True, VIRIAL, first_half, second_half, wrap),
         _particle_chunk(True, False, False, VIRIAL, first_half, second_half, wrap),
         _particle_chunk(True, True, False, VIRIAL, first_half, second_half, wrap),

@@ -2,7 +2,8 @@
 
 An observer runs in Python between compiled chunks, every ``every`` steps (HOOMD-style periodic
 trigger). It declares the engine channels it needs in ``channels`` ("ledger": dissipation and
-boundary-work accumulators; "virial": per-step stress sums); the engine compiles in only those.
+boundary-work accumulators; "virial": per-step stress sums) and any per-contact sums of its own in
+``reducers`` (ContactReducer classes, observe/reducers.py); the engine compiles in only those.
 Observers only read the state, so output never changes the trajectory.
 """
 
@@ -16,6 +17,8 @@ class Observer(abc.ABC):
     name: ClassVar[str] = ""
     #: engine channels this observer needs
     channels: ClassVar[frozenset] = frozenset()
+    #: per-contact reducers (ContactReducer classes) this observer reads with sim.reducer_totals(name)
+    reducers: ClassVar[tuple] = ()
     #: period in steps (instances set it)
     every: int = 1000
     #: the step the period counts from: the observer fires when (step - origin) % every == 0. A protocol
