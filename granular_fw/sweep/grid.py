@@ -13,7 +13,6 @@ import copy
 import hashlib
 import itertools
 import json
-import math
 import os
 import tomllib
 
@@ -22,7 +21,6 @@ import attrs
 from ..protocol.config import LATE_KEYS
 from ..protocol.presets import AccuracyConfig
 from ..protocol.presets import config as preset_config
-from ..protocol.stages import Compress
 from ..protocol.tensile import TensileConfig
 
 # the keys that act only after the compression; every other key (physics, N, seed, compression settings,
@@ -292,27 +290,19 @@ def _cfg(settings, **over):
 
 
 def estimate_compress_steps(settings: dict, phi_max: float) -> float:
-    """Steps to compress from the starting cube to ``phi_max`` under dlnL/dt = -min(C_v/t_c,
-    2 beta c_s,eff(phi)/L) (stages.Compress). The start phi_a ~ 0.0085 (N/1024)^-0.58 at the first image
-    contact (0.003 (N/1024)^-0.58 for the isolated cube); seeds scatter x0.5-2 around it (measured for
-    seeds 1-5 at N = 256, 1024, 4096)."""
+    """Steps to compress from the starting cube to ``phi_max``: the presets' stage model
+    (``presets.compression_steps``: dlnL/dt = -min(C_v/t_c, 2 beta c_s,eff(phi)/L) on the stage's own
+    100-step grid) from an estimated start, phi_a ~ 0.0085 (N/1024)^-0.58 at the first image contact
+    (0.003 (N/1024)^-0.58 for the isolated cube); seeds scatter x0.5-2 around it (measured for seeds 1-5
+    at N = 256, 1024, 4096). A run's own prediction starts from its real cube instead."""
+    from ..protocol.presets import compression_steps
+
     cfg = _cfg(settings, phi_init=phi_max)
-    model = cfg.model()
-    dt, tc = model.default_dt(), model.collision_time()
-    k = float(model.network_sound_speed(1.0))  # c_s,eff = k phi
     start = getattr(cfg, "compression_start", "isolated")
     phi_a = (0.0085 if start == "first_contact" else 0.003) * (cfg.n / 1024) ** -0.58
     if phi_max <= phi_a:
         return 0.0
-    m = 400
-    t = 0.0
-    dln = (math.log(phi_max) - math.log(phi_a)) / m
-    for i in range(m):
-        phi = phi_a * math.exp((i + 0.5) * dln)
-        beta = Compress.speed_ratio_at(phi, cfg.n, cfg.max_speed_ratio, getattr(cfg, "spanning_speed_ratio", None))
-        rate = min(cfg.compression_rate / tc, 2 * beta * k * phi / cfg.box_edge(phi))
-        t += dln / (3 * rate)
-    return t / dt
+    return float(compression_steps(cfg, phi_a))
 
 
 def estimate_stretch_steps(settings: dict) -> float:
