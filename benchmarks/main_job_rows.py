@@ -59,12 +59,28 @@ ROWS = {
     # or a rate effect of v_b = 0.2 c_s,eff (c_s,eff ~ xi^1/2)? T19's own 10 cm/s for both
     "xi_32A_vb_10cm": {"critical_rolling_displacement": 32e-10, "boundary_speed": 0.1},
     "xi_2A_vb_10cm": {"critical_rolling_displacement": 2e-10, "boundary_speed": 0.1},
+    "gamma_25mJ_seed_2": {"surface_energy": 0.025, "seed": 2},
+    "gamma_25mJ_seed_3": {"surface_energy": 0.025, "seed": 3},
+    "r0_0.3um_seed_2": {"radius": 0.3e-6, "seed": 2},
+    "r0_0.3um_seed_3": {"radius": 0.3e-6, "seed": 3},
     "r0_0.9um_seed_2": {"radius": 0.9e-6, "seed": 2},
     "r0_0.9um_seed_3": {"radius": 0.9e-6, "seed": 3},
     # T19 stretched at v_b = 10 cm/s throughout: 0.41 c_s,eff at r0 = 0.9 um, 0.64 c_s,eff for silicate
     "r0_0.9um_vb_10cm": {"radius": 0.9e-6, "boundary_speed": 0.1},
     "silicate_vb_10cm": {"material": "silicate", "radius": 0.6e-6, "boundary_speed": 0.1},
     "silicate_kn_0.1": {"material": "silicate", "radius": 0.6e-6, "damping_coefficient": 0.1},
+}
+
+# issue 8's rows and the row names that run each at seeds 1, 2, 3 (the current defaults)
+ISSUE_ROWS = {
+    "ice r0 = 0.1 um (default)": ["default", "seed_2", "seed_3"],
+    "ice r0 = 0.3 um": ["r0_0.3um", "r0_0.3um_seed_2", "r0_0.3um_seed_3"],
+    "ice r0 = 0.9 um": ["r0_0.9um", "r0_0.9um_seed_2", "r0_0.9um_seed_3"],
+    "gamma = 50 mJ m^-2": ["gamma_50mJ", "gamma_50mJ_seed_2", "gamma_50mJ_seed_3"],
+    "gamma = 25 mJ m^-2": ["gamma_25mJ", "gamma_25mJ_seed_2", "gamma_25mJ_seed_3"],
+    "xi_crit = 2 A": ["xi_2A", "xi_2A_seed_2", "xi_2A_seed_3"],
+    "xi_crit = 32 A": ["xi_32A", "xi_32A_seed_2", "xi_32A_seed_3"],
+    "silicate r0 = 0.6 um": ["silicate_0.6um", "silicate_seed_2", "silicate_seed_3"],
 }
 
 PASS_RATIO = 1.5
@@ -117,6 +133,34 @@ def table(out=OUT) -> str:
     return "\n".join(lines)
 
 
+def _ratio(r):
+    return r["tensile_strength_coarse_Pa"] / r["eq33_prediction_Pa"]
+
+
+def summary(out=OUT) -> str:
+    """Issue 8's rows over the seeds run: each seed's ratio to Eq. 33, their mean and s.d.; a row passes
+    on its mean (T19's own value of a parameter set is the mean over seeds) and on every seed's peak."""
+    import statistics
+
+    lines = ["| row | seeds | ratio to Eq. 33 per seed | mean | s.d. | peak phi/phi_init | every seed passes | "
+             "mean passes |", "|" + "---|" * 8]
+    for label, names in ISSUE_ROWS.items():
+        rs = [json.load(open(os.path.join(out, n + ".json"))) for n in names
+              if os.path.exists(os.path.join(out, n + ".json"))]
+        if not rs:
+            continue
+        q = [_ratio(r) for r in rs]
+        peaks = [r["phi_at_peak_coarse_over_phi_init"] for r in rs]
+        mean = statistics.fmean(q)
+        sd = statistics.stdev(q) if len(q) > 1 else float("nan")
+        peak_ok = all(PEAK_RANGE[0] <= p <= PEAK_RANGE[1] for p in peaks)
+        ok = 1 / PASS_RATIO <= mean <= PASS_RATIO and peak_ok
+        lines.append(f"| {label} | {len(rs)} | {' / '.join(f'{x:.2f}' for x in q)} | {mean:.2f} | "
+                     f"{'' if sd != sd else f'{sd:.2f}'} | {' / '.join(f'{p:.2f}' for p in peaks)} | "
+                     f"{'yes' if all(r['passes'] for r in rs) else 'NO'} | {'yes' if ok else 'NO'} |")
+    return "\n".join(lines)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -129,6 +173,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.cmd == "table":
         print(table(args.results))
+        print()
+        print(summary(args.results))
         return 0
     todo = [n for n in args.rows if not os.path.exists(os.path.join(OUT, n + ".json"))]
     with ProcessPoolExecutor(args.workers) as ex:
