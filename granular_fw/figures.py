@@ -292,6 +292,15 @@ def make_figure(name: str, source: str, out: str) -> str:
             raise ValueError(f"{source}: no finished runs to draw {name} from (run `granular-fw sweep` first)")
         FIGURES[name](rows, ax_set)
     fig = figs[0]
+    from matplotlib.ticker import FuncFormatter
+
+    def _two_five(v, _pos):  # label the 2x and 5x minor ticks of a log axis, plainly: 0.02, 0.05, 0.2, ...
+        m = v / 10 ** np.floor(np.log10(v))
+        return f"{v:g}" if np.isclose(m, 2) or np.isclose(m, 5) else ""
+
+    for ax in fig.axes:  # matplotlib's default labels every minor tick of a short log axis, overlapping
+        if ax.get_xscale() == "log":
+            ax.xaxis.set_minor_formatter(FuncFormatter(_two_five))
     fig.suptitle(f"T19 {name}", fontsize=9)
     fig.tight_layout()
     fig.savefig(out, dpi=120)
