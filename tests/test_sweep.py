@@ -258,3 +258,18 @@ def test_with_seeds_keeps_the_hashes_and_names_a_missing_seed():
     assert len(part.runs) == sum(r["seed"] in (1, 3) for r in g.runs)
     with pytest.raises(GridError, match=r"--seeds \[99\] not in the grid"):
         g.with_seeds([1, 99])
+
+
+def test_fit_where_takes_equalities_and_ranges():
+    from granular_fw.sweep.cli import _keep, _parse_where
+
+    conds = _parse_where(["phi_init<=0.3", "seed>1", "material=ice"])
+    assert conds == [("phi_init", "<=", 0.3), ("seed", ">", 1), ("material", "=", "ice")]
+    rows = [{"phi_init": p, "seed": s, "material": "ice"} for p in (0.1, 0.3, 0.5) for s in (1, 2)]
+    kept = [r for r in rows if all(_keep(r, *c) for c in conds)]
+    assert [(r["phi_init"], r["seed"]) for r in kept] == [(0.1, 2), (0.3, 2)]
+    assert _keep({"phi_init": 0.1 + 1e-15}, "phi_init", "=", 0.1)  # floats equal to 1e-12 relative
+    with pytest.raises(ValueError, match="needs a number"):
+        _parse_where(["material<ice"])
+    with pytest.raises(ValueError, match="--where takes KEY=VALUE"):
+        _parse_where(["phi_init"])

@@ -54,20 +54,42 @@ def _cmd_collect(args):
     return 0
 
 
+_OPS = {"<=": lambda a, b: a <= b, ">=": lambda a, b: a >= b, "<": lambda a, b: a < b, ">": lambda a, b: a > b}
+
+
+def _value(v):
+    for conv in (int, float):
+        try:
+            return conv(v)
+        except ValueError:
+            pass
+    return v
+
+
 def _parse_where(items):
-    out = {}
+    """``KEY=VALUE`` (equal; floats to 1e-12 relative) or ``KEY<=V``, ``KEY>=V``, ``KEY<V``, ``KEY>V``
+    (numeric): a list of (key, op, value)."""
+    out = []
     for item in items or ():
-        k, sep, v = item.partition("=")
-        if not sep:
-            raise ValueError(f"--where takes KEY=VALUE, got {item!r}")
-        for conv in (int, float):
-            try:
-                v = conv(v)
+        for op in ("<=", ">=", "<", ">", "="):
+            k, sep, v = item.partition(op)
+            if sep and k:
                 break
-            except ValueError:
-                pass
-        out[k] = v
+        else:
+            raise ValueError(f"--where takes KEY=VALUE, KEY<=VALUE, KEY>=VALUE, KEY<VALUE or KEY>VALUE, got {item!r}")
+        v = _value(v)
+        if op != "=" and not isinstance(v, (int, float)):
+            raise ValueError(f"--where {item!r}: {op} needs a number, got {v!r}")
+        out.append((k, op, v))
     return out
+
+
+def _keep(row, key, op, v):
+    have = row.get(key)
+    if op == "=":
+        return have == v or (isinstance(v, float) and isinstance(have, (int, float))
+                             and abs(have - v) <= 1e-12 * abs(v))
+    return isinstance(have, (int, float)) and _OPS[op](have, v)
 
 
 def _cmd_fit(args):
@@ -76,9 +98,8 @@ def _cmd_fit(args):
 
     path = os.path.abspath(args.dir)
     rows = collect_rows(path, grids=args.grid) if os.path.isdir(path) else load_table(path)
-    for k, v in _parse_where(args.where).items():
-        rows = [r for r in rows if r.get(k) == v or (isinstance(v, float) and isinstance(r.get(k), (int, float))
-                                                     and abs(r[k] - v) <= 1e-12 * abs(v))]
+    for k, op, v in _parse_where(args.where):
+        rows = [r for r in rows if _keep(r, k, op, v)]
     keys = {"coarse": (COARSE,), "fine": (FINE,), "both": (COARSE, FINE)}[args.key]
     print(report(rows, keys=keys, n_boot=args.n_boot))
     return 0
@@ -110,7 +131,7 @@ def register(sub):
     sp = sub.add_parser("fit", help="Eq. 25, 31 and 33 fits with seed-bootstrap intervals")
     sp.add_argument("dir", help="sweep directory or table.json")
     sp.add_argument("--grid", action="append", help="only the runs of this grid (repeatable)")
-    sp.add_argument("--where", action="append", metavar="KEY=VALUE", help="keep rows with this setting")
+    sp.add_argument("--where", action="append", metavar="KEY=VALUE", help="keep rows with this setting (KEY=VALUE), or in a range (e.g. phi_init<=0.3; repeatable)")
     sp.add_argument("--key", choices=("coarse", "fine", "both"), default="both",
                     help="P_max from the <= 10 %% phi windows (coarse, T19's rule), the short windows, or both")
     sp.add_argument("--n-boot", type=int, default=1000)
