@@ -6,9 +6,12 @@
 * ``observers`` -- read-only: they fire on their own step grids, declare the engine channels they read
   (``virial``, ``ledger``) and keep their own windows of the running totals.
 
-Protocol stages (``granular_fw.protocol.stages``) drive a Simulation from outside: they set the
-boundary's motion between chunks of steps and decide when a stage ends. The compiled step is built from
-the first three (``engine.builder.build_advance``); observers run in Python between chunks.
+* ``stages`` -- protocol stages (``granular_fw.protocol.stages``: Compress, Relax, Stretch), as HOOMD's
+  updaters: between chunks of steps they set the boundary's motion and decide when they end;
+  ``run_stages`` lists them here with ``stage_index``, the one running.
+
+The compiled step is built from the first three (``engine.builder.build_advance``); observers and
+stages run in Python between chunks.
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ class Operations:
     integrator: object
     boundary: object
     observers: list = attrs.Factory(list)
+    stages: list = attrs.Factory(list)
+    stage_index: int | None = None
 
 
 __all__ = ["Operations"]

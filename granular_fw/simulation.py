@@ -139,6 +139,7 @@ class Simulation:
             "channels": sorted(self.channels),
             "boundary": type(self.boundary).__name__,
             "integrator": type(self.integrator).__name__,
+            "stages": [type(st).__name__ for st in self.operations.stages],
             "parallel": bool(self.parallel),
             "threads": self.threads,
             "dt_s": float(self.dt),

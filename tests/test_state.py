@@ -75,3 +75,13 @@ def test_seeded_contact_out_of_range_is_refused():
     sim = gf.Simulation(x, model=gf.JKRDominikTielens(material="ice"), contacts=[[0, 2]])
     with pytest.raises(ValueError, match=r"seeded contact \(0, 2\) is farther apart"):
         sim.run(1)
+
+
+def test_protocol_stages_are_listed_as_operations():
+    from granular_fw.protocol.stages import Relax, run_stages
+
+    sim = _sim(observers=False)
+    st = Relax(steps=20, grid=10)
+    run_stages(sim, [st])
+    assert sim.operations.stages == [st] and sim.operations.stage_index == 0
+    assert sim.describe()["stages"] == ["Relax"]

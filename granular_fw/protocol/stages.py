@@ -347,8 +347,11 @@ def run_stages(sim, stages, context=None, checkpoint=None, checkpoint_every=None
     ``checkpoint_every`` steps via ``checkpoint(sim, stage_index)``."""
     context = {} if context is None else context
     sim.prime()
+    # the stages are operations of the scene (HOOMD's updaters): listed with the running one, for describe()
+    sim.operations.stages = list(stages)
     for idx in range(first_stage, len(stages)):
         st = stages[idx]
+        sim.operations.stage_index = idx
         context["stage_index"] = idx
         if not (resumed and idx == first_stage):
             st.start(sim, context)
