@@ -159,18 +159,64 @@ def test_oblique_impact_ledger_converges_with_dt():
     assert errs[1] <= 0.35 * errs[0]  # O(dt^2): 0.25
 
 
-@pytest.mark.xfail(reason="contact break books springs(p, ni, nj, n) with this step's rotated pointers and new "
-                   "normal (contact/assemble.py), not the last state's spring energy: an O(dt) ledger error per "
-                   "break of a sheared contact", strict=False)
+class _ContactCount(gf.Observer):
+    every = 1
+
+    def __init__(self):
+        self.n = {}
+
+    def observe(self, sim):
+        self.n[sim.step] = len(sim.contacts())
+
+
+def _ledger_jumps(model, v, b, dt):
+    """The ledger total's jump [F_c delta_c] at the step a contact is made and at the step it breaks, for
+    the impact of ``impact`` (every step recorded), and the closure error."""
+    c = model.constants
+    gap = max(3.0 * v * dt, 1e-3 * c.delta_c)
+    d = 2.0 * c.r0 + gap
+    off = b * 2.0 * c.r0
+    led, cnt = EnergyLedger(every=1), _ContactCount()
+    sim = gf.Simulation([[0.0, 0.0, 0.0], [math.sqrt(d * d - off * off), off, 0.0]],
+                        [[0.5 * v, 0.0, 0.0], [-0.5 * v, 0.0, 0.0]], model=model, observers=[led, cnt], dt=dt)
+    sim.run(int(round((20.0 * c.collision_time + gap / v) / dt)) + 2000)
+    r = led.as_arrays()
+    total = dict(zip(r["step"].tolist(), r["total"]))
+    u = c.critical_force * c.delta_c
+    n = cnt.n
+    made = [s for s in sorted(n) if s > 0 and n.get(s - 1, 0) == 0 and n[s] > 0]
+    broke = [s for s in sorted(n) if s > 0 and n.get(s - 1, 0) > 0 and n[s] == 0]
+    jump = lambda s: (total[s] - total[s - 1]) / u  # noqa: E731
+    return [jump(s) for s in made], [jump(s) for s in broke], led.closure_error()
+
+
 def test_break_of_a_sheared_contact_books_its_last_state():
-    """At the break of the oblique 10 m/s ice impact the ledger jumps by +0.0384 F_c delta_c; the springs'
-    energy at the new configuration less that of the last state is +0.0399 (at 30 m/s: -0.026 against
-    -0.022). Booking the last state's energy (as the normal part does with x_old) would leave the
-    trapezoid error only: closure like a head-on impact and second order in dt."""
-    errs = [impact(ICE, 10.0, 0.5, dt=f * ICE.default_dt(), every=max(1, int(20 * f)))[1].closure_error()
-            for f in (1.0, 0.5)]
-    assert errs[0] <= TOL_HEAD_ON  # measured 1.83e-2
-    assert errs[1] <= 0.35 * errs[0]  # measured 0.43
+    """At the break of the oblique 10 m/s ice impact the springs' energy is booked for the last state
+    (stored pointers, the normal of a step ago: r - dt dv), as the normal part books x_old. Before
+    (this step's rotated pointers and new normal) the ledger jumped by +0.0384 F_c delta_c at dt = 0.1 t_c
+    and +0.0197 at half of it (first order); now -0.0016 and -0.0004 (second order), and the oblique
+    impact closes as the head-on one does (3.7e-3 and 1.3e-3 against 3.6e-3 and 1.3e-3)."""
+    dt = ICE.default_dt()
+    _, brk1, obl1 = _ledger_jumps(ICE, 10.0, 0.5, dt)
+    _, brk2, obl2 = _ledger_jumps(ICE, 10.0, 0.5, 0.5 * dt)
+    _, _, head1 = _ledger_jumps(ICE, 10.0, 0.0, dt)
+    assert len(brk1) == 1 and len(brk2) == 1  # it sticks, then breaks once
+    assert abs(brk1[0]) <= 5e-3
+    assert abs(brk2[0]) <= 0.35 * abs(brk1[0])  # second order (first order would be 0.5)
+    assert obl1 <= 1.2 * head1
+    assert obl2 <= 0.5 * obl1
+
+
+def test_creation_booking_is_first_order_in_dt():
+    """What is left of an impact's closure error: the snap-in booked at the step the contact is made
+    (-U_N less half a step's work of the new force) is O(dt), the contact being made at an unknown time
+    inside the step: +0.0062 F_c delta_c at dt = 0.1 t_c and +0.0029 at half of it (head-on, 10 m/s).
+    Recorded so that a change of order shows (docs/hard_cases.md)."""
+    dt = ICE.default_dt()
+    mk1, _, _ = _ledger_jumps(ICE, 10.0, 0.0, dt)
+    mk2, _, _ = _ledger_jumps(ICE, 10.0, 0.0, 0.5 * dt)
+    assert 0 < mk1[0] <= 0.01
+    assert 0.35 * mk1[0] <= mk2[0] <= 0.6 * mk1[0]
 
 
 @pytest.mark.parametrize("name", ["ice", "silicate"])

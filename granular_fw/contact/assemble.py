@@ -148,7 +148,16 @@ def build_pair(law, effects, ledger):
                 # force and torques do in this step (trapezoid rule, as velocity Verlet sees it)
                 lost = normal_energy(p, x_old)
                 if POINTERS:
-                    lost += springs(p, ni, nj, n)
+                    # the springs of the last state: its pointers (stored, before this step's rotation)
+                    # and its normal, from the separation a step ago, r - dt dv (the drift of velocity
+                    # Verlet), not this step's rotated pointers and new normal (an O(dt) error per break)
+                    ox = dx - dt * dvx
+                    oy = dy - dt * dvy
+                    oz = dz - dt * dvz
+                    od = math.sqrt(ox * ox + oy * oy + oz * oz)
+                    lost += springs(p, (hist[k, C_P], hist[k, C_P + 1], hist[k, C_P + 2]),
+                                    (hist[k, C_P + 3], hist[k, C_P + 4], hist[k, C_P + 5]),
+                                    (ox / od, oy / od, oz / od))
                 if T_VEC:
                     lost += t_energy(p, s)
                 if TWISTING:
