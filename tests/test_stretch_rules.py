@@ -66,6 +66,35 @@ def test_no_decision_before_the_strain_gate():
     assert not stretch_stop(px, phi, cnt, GRID, 0.1)[0]
 
 
+def test_windows_per_group_is_the_analysis_grouping():
+    from granular_fw.protocol.analysis import coarsen_windows
+    from granular_fw.protocol.stages import windows_per_group
+
+    for dphi in (0.005, 0.02, 0.05, 0.2):
+        px, phi, cnt = _series(np.linspace(1, 2, 80), dphi=dphi)
+        k = windows_per_group(0.1, phi)
+        assert k == coarsen_windows(px, phi, cnt, 0.1)[2]
+        # the group's last window is within 10 % of phi_init (or it is the one window there is), one more
+        # would not be
+        assert (k == 1 or (0.1 - phi[k - 1]) / 0.1 <= 0.1) and (k == len(phi) or (0.1 - phi[k]) / 0.1 > 0.1)
+        assert k == {0.005: 22, 0.02: 5, 0.05: 2, 0.2: 1}[dphi]
+
+
+def test_a_dip_shorter_than_an_averaging_window_does_not_stop():
+    """One load-bearing chain breaks and the next loads (the sawtooth of large r0 / xi_crit): a dip of 4
+    stress windows below 0.2 x the peak, when an averaging window of <= 10 % phi change holds 5 (dphi =
+    0.02), stops the run under the rule of stress windows but not under that of averaging windows, which
+    stops after 3 averaging windows (15 stress windows) of a real fall."""
+    rise = np.linspace(10, 100, 40)
+    dip = np.full(4, 5.0)
+    again = np.linspace(60, 120, 10)
+    fall = np.full(20, 5.0)
+    px = np.concatenate([rise, dip, again, fall])
+    assert _first_stop(px) == len(rise) + 2  # the old rule: the third dip window
+    k = _first_stop(px, max_phi_change=0.1)
+    assert k == len(rise) + len(dip) + len(again) + 15 - 1
+
+
 SMALL = dict(n=32, phi_init=0.25, compression_rate=3e-4, seed=4, window=GRID, boundary_speed=1.5)
 
 
@@ -85,6 +114,9 @@ def test_compression_off_the_window_grid_gives_no_stub(tmp_path):
     # the partial window at the end of the compression closes at the stage boundary
     assert start in steps
     assert res["stop_reason"]
+    # the main job's stop rule counts averaging windows of <= 10 % phi change, and says so
+    assert TensileConfig().stop_phi_change == 0.1 and res["stop_phi_change"] == 0.1
+    assert res["stop_reason"].startswith("phi reached") or "averaging windows" in res["stop_reason"]
 
 
 def test_default_relax_stage_is_whole_windows(tmp_path):

@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from .stages import Compress, Relax
+from .stages import Compress, Relax, windows_per_group
 
 
 def coarsen_windows(px, phi, counts, phi_start, max_phi_change=0.1):
@@ -19,10 +19,7 @@ def coarsen_windows(px, phi, counts, phi_start, max_phi_change=0.1):
     px, phi, counts = (np.asarray(a, float) for a in (px, phi, counts))
     if len(px) == 0:
         return px, phi, 0
-    edges = np.concatenate([[phi_start], phi])
-    k = 1
-    while k < len(px) and abs(edges[k + 1] - edges[0]) / edges[0] <= max_phi_change:
-        k += 1
+    k = windows_per_group(phi_start, phi, max_phi_change)
     m = len(px) // k
     if m == 0:
         return px[:0], phi[:0], k
@@ -91,6 +88,7 @@ def results(cfg, sim, stages, context, wall) -> dict:
         "boundary_speed_over_sound_speed": float(stretch.speed_ratio),
         "quasi_static": bool(stretch.quasi_static),
         "stop_reason": stretch.stop_reason,
+        "stop_phi_change": stretch.stop_phi_change,
         "compression_rate_Cv": float(cfg.compression_rate),
         "compression_speed_cap": float(cfg.max_speed_ratio),
         "compression_max_face_over_sound_speed": float(comp.max_face_ratio) if comp is not None else math.nan,

@@ -23,13 +23,15 @@ OPTIONS = [
     ("--allow-dynamic", "allow_dynamic", "flag", "permit v_b >= c_s,eff (the run then measures inertia, not strength)"),
     ("--compression-rate", "compression_rate", float, "compression rate C_v (dL/dt = -C_v L / t_c)"),
     ("--max-speed-ratio", "max_speed_ratio", float, "cap on the compression face speed in units of c_s,eff"),
-    ("--spanning-speed-ratio", "spanning_speed_ratio", float,
-     "cap on the compression face speed, in units of c_s,eff, once the network spans the box"),
+    ("--spanning-speed-ratio", "spanning_speed_ratio", "optional_float",
+     "cap on the compression face speed, in units of c_s,eff, once the network spans the box (none: off)"),
     ("--compression-start", "compression_start", str, "first_contact (default: the smallest cube where no "
      "periodic image interacts yet) or isolated (the loose cube of model_spec F.3)"),
     ("--seed", "seed", int, "BCCA seed"),
     ("--threads", "threads", int, "numba threads"),
     ("--window", "window", int, "stress averaging window [steps]"),
+    ("--stop-phi-change", "stop_phi_change", "optional_float", "the stop rule waits for 3 averaging windows "
+     "of at most this relative change of phi (default 0.1, T19 section 2.5); none: 3 stress windows"),
     ("--relax-steps", "relax_steps", int, "relaxation steps between compression and stretching "
      "(default: half a sound crossing, L0 / (2 c_s,eff), in whole windows; 0: none)"),
     ("--initial-state", "initial_state", str, "stretch a state saved by `granular-fw compress --states` "
@@ -42,6 +44,16 @@ def _length(text):
     from ..aggregates.io import parse_length
 
     return parse_length(text)
+
+
+def _optional_float(text, flag):
+    """'none' / 'off' -> None, else a float (the option named in the error)."""
+    if text.strip().lower() in ("none", "off"):
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"{flag} takes a number or 'none', got {text!r}") from None
 
 
 def _spanning_text(res):
@@ -74,7 +86,8 @@ def _config(args):
     for flag, key, typ, _ in OPTIONS:
         val = getattr(args, key)
         if val is not None:
-            given[key] = _length(val) if typ == "length" else _key_values(val) if typ == "keyvalue" else val
+            given[key] = (_length(val) if typ == "length" else _key_values(val) if typ == "keyvalue"
+                          else _optional_float(val, flag) if typ == "optional_float" else val)
     if getattr(args, "accuracy", None):  # a preset (granular_fw/protocol/presets.py), then the TOML, then flags
         from .presets import config_from
 
@@ -96,7 +109,8 @@ def _add_options(sp):
         elif typ == "keyvalue":
             sp.add_argument(flag, dest=key, action="append", default=None, metavar="KEY=VALUE", help=hlp)
         else:
-            sp.add_argument(flag, dest=key, type=str if typ == "length" else typ, default=None, help=hlp)
+            sp.add_argument(flag, dest=key, type=str if typ in ("length", "optional_float") else typ, default=None,
+                            help=hlp)
 
 
 def _check_outputs(args, checkpoint=False):

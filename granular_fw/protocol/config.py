@@ -18,7 +18,7 @@ from .scene import COMPRESSION_STARTS
 
 #: keys added after runs were named by their digest: left out of it at these defaults, so a checkpoint of an
 #: older run of the same settings still resumes
-LATE_KEYS = {"contact_model": "jkr_dt", "model_options": {}, "spanning_speed_ratio": None}
+LATE_KEYS = {"contact_model": "jkr_dt", "model_options": {}, "spanning_speed_ratio": None, "stop_phi_change": None}
 
 
 def _in(lo, hi, what, unit="", open_lo=True):
@@ -82,6 +82,11 @@ class TensileConfig:
     # rounded up to whole stress windows, so the stretch starts from a settled state
     relax_steps: int | None = None
     window: int | None = None
+    # the stretch's stop rule counts averaging windows of <= this change of phi (T19 section 2.5, the scale
+    # P_max is taken on); None: stress windows, the rule of the runs before it (docs/tensile.md)
+    stop_phi_change: float | None = attrs.field(
+        default=0.1, converter=attrs.converters.optional(float),
+        validator=attrs.validators.optional(_in(0, 1, "stop_phi_change (relative change of phi)")))
     seed: int = 1
     threads: int | None = None
     frames: int = 20

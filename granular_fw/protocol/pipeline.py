@@ -156,7 +156,8 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5md", checkpoint_every:
     relax = cfg.relax_length(dt, window, phi_s)
     if relax:
         stages.append(Relax(steps=relax, grid=window))
-    stretch = Stretch(boundary_speed=v_b, grid=window, allow_dynamic=cfg.allow_dynamic)
+    stretch = Stretch(boundary_speed=v_b, grid=window, allow_dynamic=cfg.allow_dynamic,
+                      stop_phi_change=cfg.stop_phi_change)
     stages.append(stretch)
     context = {"virial": vs, "stage_steps": {}, "stretch": stretch}
     first, resumed = 0, False

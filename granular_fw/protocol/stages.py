@@ -201,25 +201,43 @@ class Relax(Protocol):
         self.start_step = int(state.get("start_step", 0))
 
 
+def windows_per_group(phi_start, phi_ends, max_phi_change=0.1) -> int:
+    """How many consecutive stress windows make one averaging window of T19 section 2.5: the most whose
+    phi stays within ``max_phi_change`` (relative) of ``phi_start`` (``phi_ends``: phi at the end of each
+    window, from the stretch's start); at least 1. The analysis merges windows into groups of this size
+    for P_max (``coarsen_windows``), and the stop rule waits for this many times ``stop_windows``."""
+    k = 1
+    while k < len(phi_ends) and abs(phi_ends[k] - phi_start) / phi_start <= max_phi_change:
+        k += 1
+    return k
+
+
 def stretch_stop(px, phi, counts, grid, phi_init, stop_stress_ratio=0.2, stop_windows=3,
-                 transient_phi_ratio=0.9, decision_phi_ratio=0.8, smooth=3):
+                 transient_phi_ratio=0.9, decision_phi_ratio=0.8, smooth=3, max_phi_change=None):
     """The stop rule of :class:`Stretch` on the window series of the stretch so far (pure, for tests).
 
     Only full windows (``counts == grid``) that end at phi <= ``transient_phi_ratio`` phi_init count: a
     partial window or the start transient never enters. The reference peak is the largest median of
     ``smooth`` consecutive counting windows, so one noisy window cannot set it. The run stops once the
     last ``stop_windows`` counting windows all lie below ``stop_stress_ratio`` x that peak, and never
-    before phi <= ``decision_phi_ratio`` phi_init. Returns (stop, reference peak)."""
+    before phi <= ``decision_phi_ratio`` phi_init. With ``max_phi_change`` (Stretch's default 0.1) the
+    count is ``stop_windows`` averaging windows of T19 section 2.5 (``windows_per_group`` stress windows
+    each), the scale P_max is measured on: a dip shorter than that (one load-bearing chain breaking and the
+    next one loading, at large r0 / xi_crit) does not end the run. Returns (stop, reference peak)."""
     px, phi, counts = (np.asarray(a, float) for a in (px, phi, counts))
-    ok = (counts == grid) & (phi <= transient_phi_ratio * phi_init)
+    full = counts == grid
+    ok = full & (phi <= transient_phi_ratio * phi_init)
     p = px[ok]
-    if len(p) < max(smooth, stop_windows) or not len(phi) or phi[-1] > decision_phi_ratio * phi_init:
+    n_stop = stop_windows
+    if max_phi_change is not None:
+        n_stop = stop_windows * windows_per_group(phi_init, phi[full], max_phi_change)
+    if len(p) < max(smooth, n_stop) or not len(phi) or phi[-1] > decision_phi_ratio * phi_init:
         return False, math.nan
     med = np.median(np.lib.stride_tricks.sliding_window_view(p, smooth), axis=1)
     peak = float(med.max())
     if not peak > 0:
         return False, peak
-    return bool(np.all(p[-stop_windows:] < stop_stress_ratio * peak)), peak
+    return bool(np.all(p[-n_stop:] < stop_stress_ratio * peak)), peak
 
 
 @attrs.define
@@ -239,6 +257,8 @@ class Stretch(Protocol):
     stop_phi_ratio: float = 0.35
     stop_stress_ratio: float = 0.2
     stop_windows: int = 3
+    # the stop rule counts averaging windows of <= 10 % phi change (None: stress windows, the rule before)
+    stop_phi_change: float | None = 0.1
     transient_phi_ratio: float = 0.9
     decision_phi_ratio: float = 0.8
     quasi_static_ratio: float = 0.3
@@ -294,10 +314,17 @@ class Stretch(Protocol):
             if cnt[-1] == self.grid and ph[-1] <= self.transient_phi_ratio * self.phi_init and px[-1] > self.peak:
                 self.peak, self.peak_phi = float(px[-1]), float(ph[-1])
             stop, _ = stretch_stop(px, ph, cnt, self.grid, self.phi_init, self.stop_stress_ratio,
-                                   self.stop_windows, self.transient_phi_ratio, self.decision_phi_ratio)
+                                   self.stop_windows, self.transient_phi_ratio, self.decision_phi_ratio,
+                                   max_phi_change=self.stop_phi_change)
             if stop:
-                self.stop_reason = (f"P_x stayed below {self.stop_stress_ratio} x its peak for "
-                                    f"{self.stop_windows} windows")
+                if self.stop_phi_change is None:
+                    self.stop_reason = (f"P_x stayed below {self.stop_stress_ratio} x its peak for "
+                                        f"{self.stop_windows} windows")
+                else:
+                    k = windows_per_group(self.phi_init, np.asarray(ph)[np.asarray(cnt) == self.grid],
+                                          self.stop_phi_change)
+                    self.stop_reason = (f"P_x stayed below {self.stop_stress_ratio} x its peak for "
+                                        f"{self.stop_windows} averaging windows ({self.stop_windows * k} windows)")
                 return True
         if phi <= self.stop_phi_ratio * self.phi_init:
             self.stop_reason = f"phi reached {self.stop_phi_ratio} phi_init"

@@ -26,7 +26,8 @@ from ..protocol.tensile import TensileConfig
 # the keys that act only after the compression; every other key (physics, N, seed, compression settings,
 # and any key added to TensileConfig later) is taken to shape the compressed state, so states are never
 # shared across a setting that might change them
-STRETCH_KEYS = ("phi_init", "boundary_speed", "boundary_speed_ratio", "allow_dynamic", "relax_steps", "window")
+STRETCH_KEYS = ("phi_init", "boundary_speed", "boundary_speed_ratio", "allow_dynamic", "relax_steps", "window",
+                "stop_phi_change")
 RESERVED = ("seeds", "zip", "block", "quick", "sweep")
 # keys the sweep sets itself: why a grid may not name them
 MANAGED = {"seed": "give the seeds as `seeds = [...]`",
@@ -78,7 +79,7 @@ def _length(text: str) -> float:
 
 _DEFAULTS = {a.name: a.default for a in attrs.fields(AccuracyConfig)}
 #: optional settings with a non-None default that a grid may switch off with "none"
-OPTIONAL_CAPS = {"spanning_speed_ratio"}
+OPTIONAL_CAPS = {"spanning_speed_ratio", "stop_phi_change"}
 
 
 def _coerce(key, value, where):
