@@ -3,7 +3,9 @@
     python benchmarks/main_job_rows.py run [--workers 2] [--rows NAME ...]
     python benchmarks/main_job_rows.py table
 
-Each row is ``granular-fw tensile`` with its defaults except the named setting (N = 1024, seed 1). Results
+Each row is ``granular-fw tensile`` with its defaults except the named setting (N = 1024, seed 1). The rows
+were run before the stop rule moved to averaging windows (ce42f8b), i.e. with ``stop_phi_change = None``;
+rerunning a row now uses the current rule (the ``*_stop_groups`` rows compare the two). Results
 go to benchmarks/results/main_job_rows/<row>.json (small, committed); the H5MD files and checkpoints
 stay in benchmarks/results/main_job_rows/runs/ (ignored), so a killed run resumes where it stopped.
 A row passes when P_max (<= 10 % phi windows) is within 1.5x of Eq. 33 and the peak lies in
@@ -63,6 +65,10 @@ ROWS = {
     "gamma_25mJ_seed_3": {"surface_energy": 0.025, "seed": 3},
     "r0_0.3um_seed_2": {"radius": 0.3e-6, "seed": 2},
     "r0_0.3um_seed_3": {"radius": 0.3e-6, "seed": 3},
+    # the stop rule on averaging windows (stop_phi_change = 0.1, ce42f8b) against the rows above, run with
+    # the rule of 3 stress windows: seed 3 was stopped in a sawtooth dip at 0.42 phi_init
+    "r0_0.9um_seed_3_stop_groups": {"radius": 0.9e-6, "seed": 3, "stop_phi_change": 0.1},
+    "seed_2_stop_groups": {"seed": 2, "stop_phi_change": 0.1},
     "r0_0.9um_seed_2": {"radius": 0.9e-6, "seed": 2},
     "r0_0.9um_seed_3": {"radius": 0.9e-6, "seed": 3},
     # T19 stretched at v_b = 10 cm/s throughout: 0.41 c_s,eff at r0 = 0.9 um, 0.64 c_s,eff for silicate
