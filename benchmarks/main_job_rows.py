@@ -67,6 +67,8 @@ ROWS = {
     "r0_0.3um_seed_3": {"radius": 0.3e-6, "seed": 3},
     # the stop rule on averaging windows (stop_phi_change = 0.1, ce42f8b) against the rows above, run with
     # the rule of 3 stress windows: seed 3 was stopped in a sawtooth dip at 0.42 phi_init
+    "r0_0.9um_stop_groups": {"radius": 0.9e-6, "stop_phi_change": 0.1},
+    "r0_0.9um_seed_2_stop_groups": {"radius": 0.9e-6, "seed": 2, "stop_phi_change": 0.1},
     "r0_0.9um_seed_3_stop_groups": {"radius": 0.9e-6, "seed": 3, "stop_phi_change": 0.1},
     "seed_2_stop_groups": {"seed": 2, "stop_phi_change": 0.1},
     "r0_0.9um_seed_2": {"radius": 0.9e-6, "seed": 2},
