@@ -84,6 +84,8 @@ ISSUE_ROWS = {
     "ice r0 = 0.1 um (default)": ["default", "seed_2", "seed_3"],
     "ice r0 = 0.3 um": ["r0_0.3um", "r0_0.3um_seed_2", "r0_0.3um_seed_3"],
     "ice r0 = 0.9 um": ["r0_0.9um", "r0_0.9um_seed_2", "r0_0.9um_seed_3"],
+    "ice r0 = 0.9 um, stop on averaging windows": ["r0_0.9um_stop_groups", "r0_0.9um_seed_2_stop_groups",
+                                                   "r0_0.9um_seed_3_stop_groups"],
     "gamma = 50 mJ m^-2": ["gamma_50mJ", "gamma_50mJ_seed_2", "gamma_50mJ_seed_3"],
     "gamma = 25 mJ m^-2": ["gamma_25mJ", "gamma_25mJ_seed_2", "gamma_25mJ_seed_3"],
     "xi_crit = 2 A": ["xi_2A", "xi_2A_seed_2", "xi_2A_seed_3"],
