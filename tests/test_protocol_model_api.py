@@ -153,13 +153,20 @@ def test_default_law_keeps_digests_and_sweep_hashes():
     (values of the code before issue 10's split, commit 3da6412), so old checkpoints resume."""
     from granular_fw.sweep.grid import expand, run_hash, state_hash
 
-    # the compression's spanning cap (default 0.3 since issue 11) changes the run, hence its digest;
-    # with the cap off (None, the old behaviour) digests and run names are the old ones
+    # the compression's spanning cap (default 0.3 since issue 11) and the stop rule on averaging windows
+    # (stop_phi_change 0.1 since ce42f8b) change the run, hence its digest; with both off (None, the old
+    # behaviour) digests and run names are the old ones
+    old = dict(spanning_speed_ratio=None, stop_phi_change=None)
     assert TensileConfig().digest() != "c51b420bdf73a59c"
-    assert TensileConfig(spanning_speed_ratio=None).digest() == "c51b420bdf73a59c"
-    assert TensileConfig(n=64, seed=3, phi_init=0.2, spanning_speed_ratio=None).digest() == "ce8c5aceccec5b13"
-    r = expand({"seeds": [1], "n": 64, "radius": 1e-7, "phi_init": 0.2, "spanning_speed_ratio": "none"})[0]
+    assert TensileConfig(spanning_speed_ratio=None).digest() != "c51b420bdf73a59c"
+    assert TensileConfig(**old).digest() == "c51b420bdf73a59c"
+    assert TensileConfig(n=64, seed=3, phi_init=0.2, **old).digest() == "ce8c5aceccec5b13"
+    r = expand({"seeds": [1], "n": 64, "radius": 1e-7, "phi_init": 0.2, "spanning_speed_ratio": "none",
+                "stop_phi_change": "none"})[0]
     assert (run_hash(r), state_hash(r)) == ("017d3d2cd3064cc0", "281bbc2fd9200964")
+    # the stop rule is a stretch setting: the compressed state, and its hash, are the same under both rules
+    r_new = expand({"seeds": [1], "n": 64, "radius": 1e-7, "phi_init": 0.2, "spanning_speed_ratio": "none"})[0]
+    assert run_hash(r_new) != run_hash(r) and state_hash(r_new) == state_hash(r)
     assert run_hash(expand({"seeds": [1], "n": 64, "radius": 1e-7, "phi_init": 0.2})[0]) != run_hash(r)
     d = expand({"seeds": [1], "n": 64, "radius": 1e-7, "phi_init": 0.2, "contact_model": "dmt_mindlin"})[0]
     assert run_hash(d) != run_hash(r) and state_hash(d) != state_hash(r)
