@@ -15,7 +15,6 @@ steps: a chunk ends where the next observer is due.
 from __future__ import annotations
 
 import math
-import os
 
 import numba
 import numpy as np
@@ -28,7 +27,7 @@ from .engine import builder
 from .integrate.base import Integrator
 from .observe import reducers
 from .observe.base import Observer
-from .io.checkpoint import CHECKPOINT_VERSION, read_checkpoint, write_checkpoint
+from .io.checkpoint import CHECKPOINT_VERSION, read_checkpoint, write_checkpoint  # noqa: F401  (CHECKPOINT_VERSION: its old home)
 from .operations import Operations
 from .state import ContactList, Particles, State, Totals
 

@@ -2,7 +2,6 @@
 declared, equal to the same sums in numpy at every step, no effect on the trajectory, bitwise the same
 for any thread count, and carried through checkpoints."""
 
-import math
 
 import numpy as np
 import pytest

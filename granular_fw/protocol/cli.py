@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
 
 OPTIONS = [
     # (flag, config key, type, help)

@@ -212,6 +212,15 @@ def windows_per_group(phi_start, phi_ends, max_phi_change=0.1) -> int:
     return k
 
 
+def stop_window_count(phi, counts, grid, phi_init, stop_windows=3, max_phi_change=None) -> int:
+    """The stress windows the stop rule waits for: ``stop_windows``, or that many averaging windows of
+    ``windows_per_group`` full windows each when ``max_phi_change`` is given."""
+    if max_phi_change is None:
+        return stop_windows
+    full = np.asarray(counts) == grid
+    return stop_windows * windows_per_group(phi_init, np.asarray(phi, float)[full], max_phi_change)
+
+
 def stretch_stop(px, phi, counts, grid, phi_init, stop_stress_ratio=0.2, stop_windows=3,
                  transient_phi_ratio=0.9, decision_phi_ratio=0.8, smooth=3, max_phi_change=None):
     """The stop rule of :class:`Stretch` on the window series of the stretch so far (pure, for tests).
@@ -225,12 +234,9 @@ def stretch_stop(px, phi, counts, grid, phi_init, stop_stress_ratio=0.2, stop_wi
     each), the scale P_max is measured on: a dip shorter than that (one load-bearing chain breaking and the
     next one loading, at large r0 / xi_crit) does not end the run. Returns (stop, reference peak)."""
     px, phi, counts = (np.asarray(a, float) for a in (px, phi, counts))
-    full = counts == grid
-    ok = full & (phi <= transient_phi_ratio * phi_init)
+    ok = (counts == grid) & (phi <= transient_phi_ratio * phi_init)
     p = px[ok]
-    n_stop = stop_windows
-    if max_phi_change is not None:
-        n_stop = stop_windows * windows_per_group(phi_init, phi[full], max_phi_change)
+    n_stop = stop_window_count(phi, counts, grid, phi_init, stop_windows, max_phi_change)
     if len(p) < max(smooth, n_stop) or not len(phi) or phi[-1] > decision_phi_ratio * phi_init:
         return False, math.nan
     med = np.median(np.lib.stride_tricks.sliding_window_view(p, smooth), axis=1)
@@ -321,10 +327,9 @@ class Stretch(Protocol):
                     self.stop_reason = (f"P_x stayed below {self.stop_stress_ratio} x its peak for "
                                         f"{self.stop_windows} windows")
                 else:
-                    k = windows_per_group(self.phi_init, np.asarray(ph)[np.asarray(cnt) == self.grid],
-                                          self.stop_phi_change)
+                    n = stop_window_count(ph, cnt, self.grid, self.phi_init, self.stop_windows, self.stop_phi_change)
                     self.stop_reason = (f"P_x stayed below {self.stop_stress_ratio} x its peak for "
-                                        f"{self.stop_windows} averaging windows ({self.stop_windows * k} windows)")
+                                        f"{self.stop_windows} averaging windows ({n} windows)")
                 return True
         if phi <= self.stop_phi_ratio * self.phi_init:
             self.stop_reason = f"phi reached {self.stop_phi_ratio} phi_init"
