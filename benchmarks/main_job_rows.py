@@ -77,6 +77,11 @@ ROWS = {
     "r0_0.9um_vb_10cm": {"radius": 0.9e-6, "boundary_speed": 0.1},
     "silicate_vb_10cm": {"material": "silicate", "radius": 0.6e-6, "boundary_speed": 0.1},
     "silicate_kn_0.1": {"material": "silicate", "radius": 0.6e-6, "damping_coefficient": 0.1},
+    # r0 = 0.9 um is the one row below 1/1.5 on its 3-seed mean: more seeds, and N = 4096 for the
+    # finite-size question (at N = 1024 the stress is a sawtooth of single chains)
+    "r0_0.9um_seed_4": {"radius": 0.9e-6, "seed": 4},
+    "r0_0.9um_seed_5": {"radius": 0.9e-6, "seed": 5},
+    "r0_0.9um_n4096": {"radius": 0.9e-6, "n": 4096},
 }
 
 # issue 8's rows and the row names that run each at seeds 1, 2, 3 (the current defaults)
@@ -85,7 +90,8 @@ ISSUE_ROWS = {
     "ice r0 = 0.3 um": ["r0_0.3um", "r0_0.3um_seed_2", "r0_0.3um_seed_3"],
     "ice r0 = 0.9 um": ["r0_0.9um", "r0_0.9um_seed_2", "r0_0.9um_seed_3"],
     "ice r0 = 0.9 um, stop on averaging windows": ["r0_0.9um_stop_groups", "r0_0.9um_seed_2_stop_groups",
-                                                   "r0_0.9um_seed_3_stop_groups"],
+                                                   "r0_0.9um_seed_3_stop_groups", "r0_0.9um_seed_4",
+                                                   "r0_0.9um_seed_5"],
     "gamma = 50 mJ m^-2": ["gamma_50mJ", "gamma_50mJ_seed_2", "gamma_50mJ_seed_3"],
     "gamma = 25 mJ m^-2": ["gamma_25mJ", "gamma_25mJ_seed_2", "gamma_25mJ_seed_3"],
     "xi_crit = 2 A": ["xi_2A", "xi_2A_seed_2", "xi_2A_seed_3"],
