@@ -27,6 +27,7 @@ from __future__ import annotations
 import abc
 import collections
 import functools
+import hashlib
 import math
 from typing import ClassVar
 
@@ -153,4 +154,18 @@ class ContactModel(abc.ABC):
 
 @functools.cache
 def _param_type(name, fields):
-    return collections.namedtuple(name + "Params", fields)
+    """The NamedTuple class of a law's parameters, one per (law name, fields), published in this module
+    under a name made from both: numba types the tuple by its class, so the on-disk kernel cache
+    (engine/kernel_cache.py) can only match a step compiled in another process when the class pickles
+    by reference to the same name."""
+    tag = hashlib.sha256(repr((name, fields)).encode()).hexdigest()[:12]
+    cls = collections.namedtuple(f"{name}Params_{tag}", fields)
+    cls.__module__ = __name__
+    # an instance pickles by its law name and fields, so it loads in a process that never built the class
+    cls.__reduce__ = lambda self: (_params_instance, (name, fields, tuple(self)))
+    globals()[cls.__name__] = cls
+    return cls
+
+
+def _params_instance(name, fields, values):
+    return _param_type(name, fields)(*values)

@@ -31,6 +31,7 @@ import numpy as np
 from numba import njit, prange
 
 from .compile_tools import _register_rows, borrowed, inlined  # noqa: F401  (re-exported)
+from .kernel_cache import cached
 from .energy import build_energy_pass  # noqa: F401  (re-exported: Simulation builds it from here)
 from .neighbor import incidence, make_neighbor, minimum_image  # noqa: F401  (re-exported)
 
@@ -74,7 +75,7 @@ def make_rebuild(parallel):
     glb["build_pairs"] = bp
     glb["transfer"] = tr
     fn = types.FunctionType(_rebuild_impl.__code__, glb, "rebuild_" + ("par" if parallel else "ser"))
-    return njit(fn)
+    return cached(njit(fn), "rebuild", (bp, tr))
 
 
 _BUILDS = [0]
@@ -279,4 +280,5 @@ def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, viri
     _BUILDS[0] += 1
     advance.__name__ = advance.__qualname__ = (f"advance_{_BUILDS[0]}_{'v' if VIRIAL else ''}{'l' if LEDGER else ''}"
                                                f"{'r' if NRED else ''}{'p' if PAR else 's'}")
-    return njit(parallel=PAR)(advance), make_rebuild(PAR)
+    # the on-disk cache keys the step on the code it reaches (kernel_cache.py), not on this unique name
+    return cached(njit(parallel=PAR)(advance), "advance"), make_rebuild(PAR)

@@ -9,6 +9,7 @@ import functools
 import numpy as np
 from numba import njit, prange
 
+from .kernel_cache import cached
 from .neighbor import minimum_image
 
 from .layout import CHUNK  # the step's chunks, so the same sums
@@ -38,4 +39,4 @@ def build_energy_pass(energy, n_stored, parallel=True):
                 out[q] += part[c, q]
         return out
 
-    return stored
+    return cached(stored, "energy", (energy, NS))
