@@ -111,3 +111,13 @@ def test_params_pickle_into_a_process_that_never_built_them():
     out = subprocess.run([sys.executable, "-c", code], input=pickle.dumps(p), capture_output=True, check=True)
     name, first = out.stdout.decode().split()
     assert name == type(p).__name__ and float(first) == float(p[0])
+
+
+def test_kernels_of_other_source_versions_are_pruned(tmp_path):
+    mine = f"granular_fw_advance_{kc.package_fingerprint()[:8]}_0123456789abcdef-120.py311.nbi"
+    other = "granular_fw_advance_deadbeef_0123456789abcdef-120.py311.nbi"
+    foreign = "somebody_else-12.py311.nbi"
+    for n in (mine, other, foreign):
+        (tmp_path / n).write_bytes(b"x")
+    kc._prune_once(str(tmp_path))
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([mine, foreign])

@@ -112,11 +112,34 @@ class _KeyedImpl(caching.CompileResultCacheImpl):
     name: the step's name is unique per process)."""
 
     def __init__(self, py_func, role, key):
-        self._role = f"{role}_{key[:20]}"
+        self._role = f"{role}_{package_fingerprint()[:8]}_{key[:16]}"
         super().__init__(py_func)
+        _prune_once(self.locator.get_cache_path())
 
     def get_filename_base(self, fullname, abiflags):
         return super().get_filename_base(f"granular_fw_{self._role}", abiflags)
+
+
+_PRUNED = set()
+
+
+def _prune_once(path):
+    """Delete, once per process and folder, the kernels of other versions of the source (their file
+    names carry another package fingerprint): each edit of the package would otherwise leave ~1 MB."""
+    if path in _PRUNED:
+        return
+    _PRUNED.add(path)
+    mine = f"_{package_fingerprint()[:8]}_"
+    try:
+        names = os.listdir(path)
+    except OSError:
+        return
+    for name in names:
+        if name.startswith("granular_fw_") and mine not in name and name.endswith((".nbi", ".nbc")):
+            try:
+                os.remove(os.path.join(path, name))
+            except OSError:
+                pass
 
 
 class _TolerantIndex(caching.IndexDataCacheFile):
