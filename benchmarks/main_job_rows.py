@@ -82,11 +82,11 @@ ROWS = {
     "r0_0.9um_seed_4": {"radius": 0.9e-6, "seed": 4},
     "r0_0.9um_seed_5": {"radius": 0.9e-6, "seed": 5},
     "r0_0.9um_n4096": {"radius": 0.9e-6, "n": 4096},
-    # issue 11: no face-speed cap before the network spans the box (beta = 100: only C_v / t_c; 0.3
+    # issue 11: no face-speed cap before the network spans the box (beta = 9, near C_v / t_c there; 0.3
     # c_s,eff once it spans): ~60 % of the default compression's steps are spent before spanning
-    "prespan_uncapped": {"max_speed_ratio": 100.0},
-    "prespan_uncapped_seed_2": {"max_speed_ratio": 100.0, "seed": 2},
-    "prespan_uncapped_seed_3": {"max_speed_ratio": 100.0, "seed": 3},
+    "prespan_uncapped": {"max_speed_ratio": 9.0},
+    "prespan_uncapped_seed_2": {"max_speed_ratio": 9.0, "seed": 2},
+    "prespan_uncapped_seed_3": {"max_speed_ratio": 9.0, "seed": 3},
 }
 
 # issue 8's rows and the row names that run each at seeds 1, 2, 3 (the current defaults)
