@@ -164,7 +164,8 @@ def summary(out=OUT) -> str:
     import statistics
 
     lines = ["| row | seeds | ratio to Eq. 33 per seed | mean | s.d. | peak phi/phi_init | every seed passes | "
-             "mean passes |", "|" + "---|" * 8]
+             "mean passes | stress windows per averaging window | mean ratio on the stress windows |",
+             "|" + "---|" * 10]
     for label, names in ISSUE_ROWS.items():
         rs = [json.load(open(os.path.join(out, n + ".json"))) for n in names
               if os.path.exists(os.path.join(out, n + ".json"))]
@@ -178,7 +179,9 @@ def summary(out=OUT) -> str:
         ok = 1 / PASS_RATIO <= mean <= PASS_RATIO and peak_ok
         lines.append(f"| {label} | {len(rs)} | {' / '.join(f'{x:.2f}' for x in q)} | {mean:.2f} | "
                      f"{'' if sd != sd else f'{sd:.2f}'} | {' / '.join(f'{p:.2f}' for p in peaks)} | "
-                     f"{'yes' if all(r['passes'] for r in rs) else 'NO'} | {'yes' if ok else 'NO'} |")
+                     f"{'yes' if all(r['passes'] for r in rs) else 'NO'} | {'yes' if ok else 'NO'} | "
+                     f"{' / '.join(sorted({str(r['coarse_window_steps'] // r['window_steps']) for r in rs}))} | "
+                     f"{statistics.fmean(r['ratio_to_eq33'] for r in rs):.2f} |")
     return "\n".join(lines)
 
 
