@@ -1,5 +1,6 @@
 """granular_fw: a numba-compiled DEM framework for adhesive granular matter."""
 
+from .engine import kernel_cache as _kernel_cache  # noqa: F401  (first: numba function ids, see there)
 from .boundary.base import Boundary
 from .boundary.periodic import CompressingPeriodic, MovingPeriodic, Open, Periodic
 from .contact.base import ContactModel

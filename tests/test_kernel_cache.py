@@ -121,3 +121,86 @@ def test_kernels_of_other_source_versions_are_pruned(tmp_path):
         (tmp_path / n).write_bytes(b"x")
     kc._prune_once(str(tmp_path))
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([mine, foreign])
+
+
+IMPACT = textwrap.dedent("""
+    import sys
+    import numpy as np
+    import granular_fw as gf
+    from granular_fw.observe.ledger import EnergyLedger
+    out, prebuild, *dampings = sys.argv[1:]
+    if prebuild == "1":  # build (not compile) another scene's step first: this one is then advance_2
+        m = gf.JKRDominikTielens(material="ice")
+        gf.Simulation([[0, 0, 0], [2.05 * m.radius, 0, 0]], model=m)._build()
+    rows = []
+    for k in map(float, dampings):
+        m = gf.JKRDominikTielens(material="ice", damping_coefficient=k)
+        r0 = m.radius
+        sim = gf.Simulation([[0, 0, 0], [2.05 * r0, 0, 0]], [[3.2, 0, 0], [-3.2, 0, 0]], model=m,
+                            observers=[EnergyLedger(every=100)])
+        sim.run(3000)
+        rows.append(np.concatenate([sim.x.ravel(), sim.v.ravel()]))
+    np.save(out, np.array(rows))
+""")
+
+
+def test_kernels_cached_by_different_processes_load_side_by_side(tmp_path):
+    """The undamped and the damped step (the same closures with other bodies) compiled each in a process of
+    its own, then both loaded into a third: each must run its own pair pass. numba names a compiled
+    function qualname + a per-process counter and links it ``linkonce_odr``, so the two processes named
+    their different pair passes alike, and the third ran the damped scene with the undamped one (CI,
+    tests/test_hard_cases.py). The names in the two cached libraries must not meet."""
+    import re
+
+    cache = tmp_path / "nbcache"
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache), GRANULAR_FW_KERNEL_CACHE="1")
+
+    def run(tag, *dampings, cache_on="1"):
+        out = tmp_path / f"{tag}.npy"
+        subprocess.run([sys.executable, "-c", IMPACT, str(out), "0", *map(str, dampings)], check=True,
+                       timeout=600, env=dict(env, GRANULAR_FW_KERNEL_CACHE=cache_on))
+        return np.load(out)
+
+    def names():
+        found = {}
+        for f in sorted(cache.rglob("granular_fw_advance_*.nbc")):
+            found[f.name] = set(re.findall(rb"_ZN11granular_fw[0-9A-Za-z_]+", f.read_bytes()))
+        return found
+
+    run("a", 0.0)
+    first = names()
+    run("b", 0.3)  # the same history in another process: only the damping differs
+    second = {k: v for k, v in names().items() if k not in first}
+    assert len(first) == 1 and len(second) == 1
+    (na,), (nb,) = first.values(), second.values()
+    assert na and nb and not (na & nb), sorted(na & nb)[:3]
+    both = run("c", 0.0, 0.3)  # loads both
+    ref = run("ref", 0.0, 0.3, cache_on="0")
+    assert not np.array_equal(ref[0], ref[1])  # the control: damping changes the outcome
+    assert np.array_equal(both, ref)
+
+
+def test_numba_function_ids_of_two_processes_are_disjoint():
+    """The fix behind the test above: each process numbers its compiled functions from its own random
+    offset (without it both start at 1 and every process names its n-th kernel alike)."""
+    code = ("import granular_fw; from numba.core.bytecode import FunctionIdentity as F; "
+            "print(next(F._unique_ids))")
+    starts = [int(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                                 env=dict(os.environ, GRANULAR_FW_KERNEL_CACHE="1")).stdout) for _ in range(2)]
+    assert min(starts) > 1_000_000 and abs(starts[0] - starts[1]) > 100_000, starts
+
+
+def test_forked_children_number_their_functions_apart():
+    code = textwrap.dedent("""
+        import os, granular_fw
+        from numba.core.bytecode import FunctionIdentity as F
+        r, w = os.pipe()
+        if os.fork() == 0:
+            os.write(w, str(next(F._unique_ids)).encode()); os._exit(0)
+        os.wait()
+        print(next(F._unique_ids), os.read(r, 64).decode())
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env=dict(os.environ, GRANULAR_FW_KERNEL_CACHE="1")).stdout.split()
+    parent, child = map(int, out)
+    assert abs(parent - child) > 100_000, (parent, child)

@@ -31,6 +31,31 @@ from numba.core.dispatcher import Dispatcher
 ENV = "GRANULAR_FW_KERNEL_CACHE"
 
 
+def _disjoint_function_ids():
+    """Start this process's numba function ids at a random offset.
+
+    numba names a compiled function ``qualname$id``, with ids from a per-process counter, and exports it
+    ``linkonce_odr``: when two libraries define the same name, the JIT keeps one, assuming both are the
+    same code. That holds within one process. It does not for kernels loaded from the disk cache: two
+    closures with the same qualname but different bodies (the step of a damped and of an undamped
+    scene), each compiled first in its own process, get the same id there, and a process that loads
+    both ran the damped step with the undamped pair pass (found by tests/test_hard_cases.py in CI).
+    Ids from disjoint random ranges give every compiled body its own name."""
+    import itertools
+
+    from numba.core.bytecode import FunctionIdentity
+
+    start = int.from_bytes(os.urandom(6), "little") * 1_000_000 + 1
+    FunctionIdentity._unique_ids = itertools.count(start)
+
+
+if os.environ.get(ENV, "1").strip().lower() not in ("0", "false", "no", "off"):
+    _disjoint_function_ids()
+    # a forked child (the sweep's process pool) would go on from its parent's counter, and two children
+    # would name their kernels alike
+    os.register_at_fork(after_in_child=_disjoint_function_ids)
+
+
 class Uncacheable(TypeError):
     """The fingerprint met an object it cannot hash faithfully."""
 
