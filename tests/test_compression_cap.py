@@ -69,3 +69,23 @@ def test_spanning_cap_is_validated():
         TensileConfig(spanning_speed_ratio=-0.1)
     assert TensileConfig(spanning_speed_ratio=None).spanning_speed_ratio is None
     assert np.isclose(TensileConfig(spanning_speed_ratio="0.3").spanning_speed_ratio, 0.3)
+
+
+def test_predicted_steps_left_match_the_run():
+    """The progress line's ETA rests on ``Compress.steps_left``: at the start it predicts the steps the
+    stage then takes (the spanning switch at the estimated phi: within 15 % at N = 256), agrees with the
+    step-by-step integration of ``presets.compression_steps`` (2 %), and reaches 0 at the target."""
+    from granular_fw.protocol.presets import compression_steps
+
+    cfg = TensileConfig(**CFG)
+    sim = build_simulation(cfg, [])
+    stage = Compress(targets=(cfg.phi_init,), rate=cfg.compression_rate, max_speed_ratio=cfg.max_speed_ratio,
+                     spanning_speed_ratio=cfg.spanning_speed_ratio)
+    stage.start_step = sim.step
+    predicted = stage.steps_left(sim)
+    assert predicted == pytest.approx(compression_steps(cfg, sim.filling_factor()), rel=0.02)
+    run_stages(sim, [stage], {})
+    assert predicted == pytest.approx(sim.step, rel=0.15)
+    assert stage.steps_left(sim) == 0.0
+    text, frac = stage.progress(sim)
+    assert frac == 1.0 and text.startswith("compress:")

@@ -141,11 +141,37 @@ class Compress(Protocol):
                     f"{sim.filling_factor():.3g} with a spanning network: the compression is not static "
                     f"(lower the rate C_v, the cap max_speed_ratio or spanning_speed_ratio)", PhysicsWarning, stacklevel=2)
 
-    def progress(self, sim):
-        """('compress: phi now -> target', fraction of ln phi covered)."""
+    def steps_left(self, sim, points: int = 400) -> float:
+        """Predicted steps from the current phi to the last target under the stage's own rate law,
+        integrated in ln phi (dln phi/dt = 3 x strain rate) on ``points`` nodes; before the network spans,
+        the cap switches at ``spanning_phi_estimate``. Cheap enough to call at every progress line."""
         phi, t = sim.filling_factor(), self.targets[-1]
-        phi0 = self._phi_start if self._phi_start > 0 else phi
-        frac = math.log(phi / phi0) / math.log(t / phi0) if t > phi0 else None
+        if phi >= t:
+            return 0.0
+        tc = sim.model.collision_time()
+        v = sim.volume * phi  # the monomers' volume: L(phi) = (v / phi)^(1/3)
+        spans = self.spanning_phi > 0
+        span_at = self.spanning_phi_estimate(sim.n)
+        h = math.log(t / phi) / points
+        total = 0.0
+        for q in range(points):
+            p = phi * math.exp((q + 0.5) * h)
+            rate = self.rate / tc
+            beta = self.cap(self.max_speed_ratio, self.spanning_speed_ratio, spans or p >= span_at)
+            if beta is not None:
+                cs = float(sim.model.network_sound_speed(p))
+                rate = min(rate, 2.0 * beta * cs / (v / p) ** (1.0 / 3.0))
+            total += h / (3.0 * rate)
+        return total / sim.dt
+
+    def progress(self, sim):
+        """('compress: phi now -> target', fraction of the stage's steps done): the steps left are
+        predicted (``steps_left``), so the ETA follows the rate law, which slows the start (the
+        face-speed cap follows c_s,eff ~ phi) far more than a fraction of ln phi would say."""
+        phi, t = sim.filling_factor(), self.targets[-1]
+        done = sim.step - self.start_step
+        left = self.steps_left(sim)
+        frac = done / (done + left) if done + left > 0 else None
         return f"compress: phi {phi:.4g} -> {t:g}", frac
 
     def done(self, sim, context):
