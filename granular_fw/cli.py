@@ -34,6 +34,21 @@ def _cmd_collide(args):
     return collision_demo(velocity=args.velocity, impact_parameter=args.impact, out=args.out, steps=args.steps)
 
 
+def _cmd_cache(args):
+    from .engine import kernel_cache as kc
+
+    folder = kc.cache_folder()
+    if args.clear:
+        print(f"removed {kc.clear(folder)} cached kernel files from {folder}")
+        return 0
+    entries = kc.cache_entries(folder)
+    steps = sum(1 for n, _ in entries if n.endswith(".nbi"))
+    size = sum(b for _, b in entries) / 1e6
+    state = "on" if kc.enabled() else f"off ({kc.ENV}=0)"
+    print(f"kernel cache {state}: {folder}\n{steps} cached kernels, {size:.1f} MB")
+    return 0
+
+
 def build_parser():
     p = argparse.ArgumentParser(prog="granular-fw", description="DEM of adhesive dust aggregates")
     sub = p.add_subparsers(dest="command", required=True)
@@ -49,6 +64,10 @@ def build_parser():
     sp.add_argument("--steps", type=int, default=20000)
     sp.add_argument("--out", default="collision.png")
     sp.set_defaults(func=_cmd_collide)
+    sp = sub.add_parser("cache", help="where the compiled kernels are cached, how many, and --clear")
+    sp.add_argument("--clear", action="store_true", help="delete the cached kernels (e.g. after editing an "
+                    "@overload outside granular_fw, the one change the cache key cannot see)")
+    sp.set_defaults(func=_cmd_cache)
     try:
         from .aggregates.cli import register as _agg
     except ImportError:  # pragma: no cover

@@ -204,3 +204,23 @@ def test_forked_children_number_their_functions_apart():
                          env=dict(os.environ, GRANULAR_FW_KERNEL_CACHE="1")).stdout.split()
     parent, child = map(int, out)
     assert abs(parent - child) > 100_000, (parent, child)
+
+
+def test_cache_command_lists_and_clears(tmp_path):
+    """``granular-fw cache`` names the folder and counts the kernels; ``--clear`` empties it."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    folder = subprocess.run([sys.executable, "-c", "from granular_fw.engine import kernel_cache as kc; "
+                             "print(kc.cache_folder())"], env=env, capture_output=True, text=True,
+                            check=True).stdout.strip()
+    os.makedirs(folder, exist_ok=True)
+    for n in ("granular_fw_advance_x_y-1.py311.nbi", "granular_fw_advance_x_y-1.py311.1.nbc", "other-1.py311.nbi"):
+        with open(os.path.join(folder, n), "wb") as fh:
+            fh.write(b"0" * 1000)
+
+    def cli(*args):
+        return subprocess.run([sys.executable, "-m", "granular_fw.cli", "cache", *args], env=env,
+                              capture_output=True, text=True, check=True).stdout
+
+    assert folder in cli() and "1 cached kernels" in cli()
+    assert "removed 2 cached kernel files" in cli("--clear")
+    assert sorted(os.listdir(folder)) == ["other-1.py311.nbi"] and "0 cached kernels" in cli()

@@ -216,3 +216,34 @@ def cached(dispatcher, role: str, structure=()):
         # RuntimeError / OSError: numba found no writable cache location
         pass
     return dispatcher
+
+
+def cache_folder() -> str:
+    """The folder numba's locators choose for the engine's kernels (``NUMBA_CACHE_DIR``, else
+    ``__pycache__`` beside the engine's source where writable, else the user-wide cache)."""
+    from . import builder
+
+    return caching.FunctionCache(builder._rebuild_impl)._cache_path
+
+
+def cache_entries(folder=None) -> list:
+    """(file name, bytes) of the engine's cached kernels in ``folder`` (default: ``cache_folder()``)."""
+    folder = cache_folder() if folder is None else folder
+    try:
+        names = sorted(n for n in os.listdir(folder) if n.startswith("granular_fw_") and n.endswith((".nbi", ".nbc")))
+    except OSError:
+        return []
+    return [(n, os.path.getsize(os.path.join(folder, n))) for n in names]
+
+
+def clear(folder=None) -> int:
+    """Delete the engine's cached kernels; returns how many files went."""
+    folder = cache_folder() if folder is None else folder
+    gone = 0
+    for name, _ in cache_entries(folder):
+        try:
+            os.remove(os.path.join(folder, name))
+            gone += 1
+        except OSError:
+            pass
+    return gone
