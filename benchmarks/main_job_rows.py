@@ -87,11 +87,18 @@ ROWS = {
     "prespan_uncapped": {"max_speed_ratio": 9.0},
     "prespan_uncapped_seed_2": {"max_speed_ratio": 9.0, "seed": 2},
     "prespan_uncapped_seed_3": {"max_speed_ratio": 9.0, "seed": 3},
+    "prespan_uncapped_seed_4": {"max_speed_ratio": 9.0, "seed": 4},
+    "prespan_uncapped_seed_5": {"max_speed_ratio": 9.0, "seed": 5},
+    "seed_4": {"seed": 4},
+    "seed_5": {"seed": 5},
 }
 
 # issue 8's rows and the row names that run each at seeds 1, 2, 3 (the current defaults)
 ISSUE_ROWS = {
-    "ice r0 = 0.1 um (default)": ["default", "seed_2", "seed_3"],
+    "ice r0 = 0.1 um (default)": ["default", "seed_2", "seed_3", "seed_4", "seed_5"],
+    "ice r0 = 0.1 um, no face-speed cap before spanning": ["prespan_uncapped", "prespan_uncapped_seed_2",
+                                                           "prespan_uncapped_seed_3", "prespan_uncapped_seed_4",
+                                                           "prespan_uncapped_seed_5"],
     "ice r0 = 0.3 um": ["r0_0.3um", "r0_0.3um_seed_2", "r0_0.3um_seed_3"],
     "ice r0 = 0.9 um": ["r0_0.9um", "r0_0.9um_seed_2", "r0_0.9um_seed_3"],
     "ice r0 = 0.9 um, stop on averaging windows": ["r0_0.9um_stop_groups", "r0_0.9um_seed_2_stop_groups",
