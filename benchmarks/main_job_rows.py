@@ -2,6 +2,7 @@
 
     python benchmarks/main_job_rows.py run [--workers 2] [--rows NAME ...]
     python benchmarks/main_job_rows.py table
+    python benchmarks/main_job_rows.py compression --rows seed_4 prespan_uncapped_seed_4   # P(phi) of the compression
 
 Each row is ``granular-fw tensile`` with its defaults except the named setting (N = 1024, seed 1). The rows
 were run before the stop rule moved to averaging windows (ce42f8b), i.e. with ``stop_phi_change = None``;
@@ -192,16 +193,43 @@ def summary(out=OUT) -> str:
     return "\n".join(lines)
 
 
+def compression_pressure(names, phis=(0.03, 0.04, 0.05, 0.07, 0.09), out=OUT) -> str:
+    """P (the isotropic virial pressure, full 1e4-step windows) of the compression at the filling factors
+    ``phis``, log-interpolated, from each row's H5MD file in ``out``/runs (kept locally, not committed)."""
+    import h5py
+    import numpy as np
+
+    lines = ["| row | " + " | ".join(f"P at phi = {x:g} [Pa]" for x in phis) + " |", "|" + "---|" * (len(phis) + 1)]
+    for name in names:
+        path = os.path.join(out, "runs", name + ".h5")
+        if not os.path.exists(path):
+            continue
+        with h5py.File(path, "r") as f:
+            phi = f["observables/filling_factor/value"][:]
+            pres = f["observables/pressure/value"][:]
+            win = f["observables/window_steps/value"][:]
+        k = int(np.argmax(phi)) + 1  # the compression: up to the first maximum of phi
+        ok = (win[:k] == win[:k].max()) & (pres[:k] > 0)
+        vals = np.exp(np.interp(np.log(phis), np.log(phi[:k][ok]), np.log(pres[:k][ok]), left=np.nan, right=np.nan))
+        lines.append(f"| {name} | " + " | ".join("" if v != v else f"{v:.3g}" for v in vals) + " |")
+    return "\n".join(lines)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run")
     r.add_argument("--workers", type=int, default=2)
     r.add_argument("--rows", nargs="*", default=list(ROWS))
+    c = sub.add_parser("compression", help="P(phi) of the compression from the rows' H5MD files")
+    c.add_argument("--rows", nargs="*", default=list(ROWS))
     t = sub.add_parser("table")
     t.add_argument("--results", default=OUT, help="folder of row JSONs (default: the current defaults' rows; "
                    "no_spanning_cap/ holds the rows run before the compression's spanning cap)")
     args = ap.parse_args(argv)
+    if args.cmd == "compression":
+        print(compression_pressure(args.rows))
+        return 0
     if args.cmd == "table":
         print(table(args.results))
         print()
