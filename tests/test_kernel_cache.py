@@ -51,6 +51,15 @@ def _kernel(scale):
     return k
 
 
+def test_frozenset_constants_fingerprint_alike_under_any_hash_seed():
+    code = ("from granular_fw.engine import kernel_cache as kc\n"
+            "def f(x):\n    return x in {'alpha', 'beta', 'gamma', 'delta'}\n"
+            "print(repr(kc.fingerprint(f)))")
+    outs = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                           env=dict(os.environ, PYTHONHASHSEED=str(seed))).stdout for seed in (1, 2, 3)}
+    assert len(outs) == 1
+
+
 def test_the_key_follows_the_code_and_the_closure():
     @njit
     def g(x):
@@ -149,7 +158,9 @@ def test_kernels_cached_by_different_processes_load_side_by_side(tmp_path):
     its own, then both loaded into a third: each must run its own pair pass. numba names a compiled
     function qualname + a per-process counter and links it ``linkonce_odr``, so the two processes named
     their different pair passes alike, and the third ran the damped scene with the undamped one (CI,
-    tests/test_hard_cases.py). The names in the two cached libraries must not meet."""
+    tests/test_hard_cases.py). The names in the two cached libraries must not meet. Whether two fresh
+    processes happen to number alike depends on their compile histories, so this end-to-end check need
+    not meet the collision; the mechanism itself is checked deterministically by the two tests below."""
     import re
 
     cache = tmp_path / "nbcache"

@@ -75,7 +75,7 @@ def make_rebuild(parallel):
     glb["build_pairs"] = bp
     glb["transfer"] = tr
     fn = types.FunctionType(_rebuild_impl.__code__, glb, "rebuild_" + ("par" if parallel else "ser"))
-    return cached(njit(fn), "rebuild", (bp, tr))
+    return cached(njit(fn), "rebuild")
 
 
 _BUILDS = [0]

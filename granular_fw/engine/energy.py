@@ -39,4 +39,4 @@ def build_energy_pass(energy, n_stored, parallel=True):
                 out[q] += part[c, q]
         return out
 
-    return cached(stored, "energy", (energy, NS))
+    return cached(stored, "energy")

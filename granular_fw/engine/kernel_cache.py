@@ -31,6 +31,10 @@ from numba.core.dispatcher import Dispatcher
 ENV = "GRANULAR_FW_KERNEL_CACHE"
 
 
+def enabled() -> bool:
+    return os.environ.get(ENV, "1").strip().lower() not in ("0", "false", "no", "off")
+
+
 def _disjoint_function_ids():
     """Start this process's numba function ids at a random offset.
 
@@ -49,7 +53,7 @@ def _disjoint_function_ids():
     FunctionIdentity._unique_ids = itertools.count(start)
 
 
-if os.environ.get(ENV, "1").strip().lower() not in ("0", "false", "no", "off"):
+if enabled():
     _disjoint_function_ids()
     # a forked child (the sweep's process pool) would go on from its parent's counter, and two children
     # would name their kernels alike
@@ -90,7 +94,9 @@ def _code_names(code):
 
 
 def _code_fp(code):
-    consts = tuple(_code_fp(c) if isinstance(c, types.CodeType) else repr(c) for c in code.co_consts)
+    consts = tuple(_code_fp(c) if isinstance(c, types.CodeType)
+                   else repr(sorted(c, key=repr)) if isinstance(c, frozenset)  # `in {...}`: repr order varies
+                   else repr(c) for c in code.co_consts)
     return ("code", code.co_code.hex(), consts, code.co_names, code.co_varnames, code.co_freevars)
 
 
@@ -126,10 +132,6 @@ def fingerprint(obj, _seen=None) -> tuple:
     if isinstance(obj, numba.core.types.Type):
         return ("nbtype", repr(obj))
     raise Uncacheable(f"{type(obj).__module__}.{type(obj).__qualname__}")
-
-
-def enabled() -> bool:
-    return os.environ.get(ENV, "1").strip().lower() not in ("0", "false", "no", "off")
 
 
 class _KeyedImpl(caching.CompileResultCacheImpl):
@@ -202,14 +204,14 @@ class KeyedFunctionCache(caching.FunctionCache):
             return None
 
 
-def cached(dispatcher, role: str, structure=()):
+def cached(dispatcher, role: str):
     """Give ``dispatcher`` (an uncompiled ``@njit``) the on-disk cache, keyed on the fingerprint of its
-    function and of ``structure`` (what it was built from); returns the dispatcher. Left as it is when
-    the cache is off or something it reaches cannot be fingerprinted."""
+    function (which reaches what it was built from: its closure cells and the globals it names); returns
+    the dispatcher. Left as it is when the cache is off or something it reaches cannot be fingerprinted."""
     if not enabled():
         return dispatcher
     try:
-        fp = fingerprint((dispatcher.py_func, structure))
+        fp = fingerprint(dispatcher.py_func)
         key = hashlib.sha256((package_fingerprint() + repr(fp)).encode()).hexdigest()
         dispatcher._cache = KeyedFunctionCache(dispatcher.py_func, role, key)
     except (Uncacheable, RuntimeError, OSError):
