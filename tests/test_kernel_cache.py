@@ -60,6 +60,16 @@ def test_frozenset_constants_fingerprint_alike_under_any_hash_seed():
     assert len(outs) == 1
 
 
+def test_the_serial_and_the_threaded_build_have_different_keys():
+    """The same function jitted with and without ``parallel=True`` is two kernels: before the options
+    entered the key, a threaded scene loaded the serial step and ran on one thread at any thread count."""
+    def f(x):
+        return x + 1.0
+
+    keys = {kc.cached(njit(parallel=par)(f), "test")._cache._gf_key for par in (False, True)}
+    assert len(keys) == 2
+
+
 def test_the_key_follows_the_code_and_the_closure():
     @njit
     def g(x):

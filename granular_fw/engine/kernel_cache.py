@@ -205,13 +205,15 @@ class KeyedFunctionCache(caching.FunctionCache):
 
 
 def cached(dispatcher, role: str):
-    """Give ``dispatcher`` (an uncompiled ``@njit``) the on-disk cache, keyed on the fingerprint of its
-    function (which reaches what it was built from: its closure cells and the globals it names); returns
-    the dispatcher. Left as it is when the cache is off or something it reaches cannot be fingerprinted."""
+    """Give ``dispatcher`` (an uncompiled ``@njit``) the on-disk cache, keyed on the fingerprint of the
+    dispatcher: its options (``parallel``: the serial and the threaded build of one function are different
+    code) and its function, which reaches what it was built from (closure cells, the globals it names).
+    Returns the dispatcher; left as it is when the cache is off or something it reaches cannot be
+    fingerprinted."""
     if not enabled():
         return dispatcher
     try:
-        fp = fingerprint(dispatcher.py_func)
+        fp = fingerprint(dispatcher)
         key = hashlib.sha256((package_fingerprint() + repr(fp)).encode()).hexdigest()
         dispatcher._cache = KeyedFunctionCache(dispatcher.py_func, role, key)
     except (Uncacheable, RuntimeError, OSError):
