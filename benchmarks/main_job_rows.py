@@ -90,6 +90,14 @@ ROWS = {
     "prespan_uncapped_seed_3": {"max_speed_ratio": 9.0, "seed": 3},
     "prespan_uncapped_seed_4": {"max_speed_ratio": 9.0, "seed": 4},
     "prespan_uncapped_seed_5": {"max_speed_ratio": 9.0, "seed": 5},
+    # is P_max / (F_c / r0^2) a function of xi_crit / r0? r0 = 0.9 um rises late and peaks at ~0.55 x Eq. 33; T19's
+    # Eq. 33 has no xi_crit. Same xi_crit / r0 as r0 = 0.9 um at r0 = 0.1 um, and the fiducial xi_crit / r0 at 0.9 um
+    "xi_0.89A": {"critical_rolling_displacement": 8e-10 / 9},
+    "xi_0.89A_seed_2": {"critical_rolling_displacement": 8e-10 / 9, "seed": 2},
+    "xi_0.89A_seed_3": {"critical_rolling_displacement": 8e-10 / 9, "seed": 3},
+    "r0_0.9um_xi_72A": {"radius": 0.9e-6, "critical_rolling_displacement": 72e-10},
+    "r0_0.9um_xi_72A_seed_2": {"radius": 0.9e-6, "critical_rolling_displacement": 72e-10, "seed": 2},
+    "r0_0.9um_xi_72A_seed_3": {"radius": 0.9e-6, "critical_rolling_displacement": 72e-10, "seed": 3},
     "seed_4": {"seed": 4},
     "seed_5": {"seed": 5},
 }
@@ -110,6 +118,10 @@ ISSUE_ROWS = {
     "xi_crit = 2 A": ["xi_2A", "xi_2A_seed_2", "xi_2A_seed_3"],
     "xi_crit = 32 A": ["xi_32A", "xi_32A_seed_2", "xi_32A_seed_3"],
     "silicate r0 = 0.6 um": ["silicate_0.6um", "silicate_seed_2", "silicate_seed_3"],
+    # not issue 8 rows: the xi_crit / r0 check of the r0 = 0.9 um shortfall
+    "ice r0 = 0.1 um, xi_crit = 0.89 A (xi_crit / r0 of r0 = 0.9 um)": ["xi_0.89A", "xi_0.89A_seed_2", "xi_0.89A_seed_3"],
+    "ice r0 = 0.9 um, xi_crit = 72 A (the fiducial xi_crit / r0)": ["r0_0.9um_xi_72A", "r0_0.9um_xi_72A_seed_2",
+                                                                  "r0_0.9um_xi_72A_seed_3"],
 }
 
 PASS_RATIO = 1.5
