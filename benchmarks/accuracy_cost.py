@@ -840,8 +840,12 @@ def cmd_check(args):
     names = args.presets or list(presets.PRESETS)
     for name in names:
         for seed in CHECK_SEEDS:
+            previous = None
             if (name, seed) in done:
-                continue
+                if not args.rerun:
+                    continue
+                # keep the earlier measurement beside the new one (a rerun on idle cores is not a retry until green)
+                previous = {k: v for k, v in done[(name, seed)].items() if k != "previous"}
             cfg = presets.config(name, seed=seed, threads=1)
             t0 = time.perf_counter()
             pred = presets.predict(cfg, calibrate_now=True)
@@ -870,6 +874,8 @@ def cmd_check(args):
                    "pmax_10k_Pa": res["tensile_strength_Pa"], "stop_reason": res["stop_reason"],
                    "warnings": list(dict.fromkeys(str(w.message) for w in caught))[:5],
                    "load_average": os.getloadavg(), "finished": time.strftime("%Y-%m-%dT%H:%M:%S")}
+            if previous is not None:
+                row["previous"] = previous
             done[(name, seed)] = row
             atomic_write_json(path, {"rows": list(done.values()), "machine": _machine(),
                                      "what": "presets on seeds 11-13 (not in the study): predicted vs measured"})
@@ -897,6 +903,7 @@ def main(argv=None):
     sp.set_defaults(func=cmd_summarize)
     sp = sub.add_parser("check")
     sp.add_argument("--presets", nargs="*", help="default: all")
+    sp.add_argument("--rerun", action="store_true", help="run the chosen presets again; the earlier row is kept under \"previous\"")
     sp.set_defaults(func=cmd_check)
     args = ap.parse_args(argv)
     return args.func(args)

@@ -227,6 +227,47 @@ def compression_pressure(names, phis=(0.03, 0.04, 0.05, 0.07, 0.09), out=OUT) ->
     return "\n".join(lines)
 
 
+def stretch_curves(groups, edges=tuple(round(0.3 + 0.05 * i, 2) for i in range(15)), out=OUT) -> str:
+    """The stretch's P_x / Eq. 33 against phi / phi_init (the mean of the 1e4-step windows in each bin of
+    phi / phi_init, then the mean over a group's seeds), from the rows' H5MD files in ``out``/runs: the shape
+    of the stress-strain curve, which the single number P_max hides."""
+    import h5py
+    import numpy as np
+
+    centres = [0.5 * (a + b) for a, b in zip(edges[:-1], edges[1:])]
+    lines = ["| rows (seeds) | " + " | ".join(f"{c:.3g}" for c in centres) + " | max |",
+             "|" + "---|" * (len(centres) + 2)]
+    for label, names in groups.items():
+        curves = []
+        for name in names:
+            path = os.path.join(out, "runs", name + ".h5")
+            js = os.path.join(out, name + ".json")
+            if not (os.path.exists(path) and os.path.exists(js)):
+                continue
+            with open(js) as fh:
+                res = json.load(fh)
+            eq33 = res["eq33_prediction_Pa"]
+            with h5py.File(path, "r") as f:
+                o = f["observables"]
+                steps, px, phi = (o[k][:] for k in ("tensile_stress/step", "tensile_stress/value", "filling_factor/value"))
+                stage_steps, stage = o["stage/step"][:], o["stage/value"][:]
+            start = stage_steps[int(np.argmax(stage == stage.max()))]  # the last stage is the stretch
+            m = steps > start
+            if not np.isclose(px[m].max(), res["tensile_strength_Pa"], rtol=1e-9, atol=0):
+                print(f"{name}: its H5MD file is not the run of its JSON (peak {px[m].max():.6g} against "
+                      f"{res['tensile_strength_Pa']:.6g} Pa); left out", file=sys.stderr)
+                continue
+            x = phi[m] / phi[m][0]
+            idx = np.digitize(x, edges) - 1
+            curves.append([px[m][idx == i].mean() / eq33 if (idx == i).any() else np.nan for i in range(len(centres))])
+        if not curves:
+            continue
+        mean = np.nanmean(np.array(curves), axis=0) if len(curves) > 1 else np.array(curves[0])
+        lines.append(f"| {label} ({len(curves)}) | " + " | ".join("" if v != v else f"{v:.2f}" for v in mean)
+                     + f" | {np.nanmax(mean):.2f} |")
+    return "\n".join(lines)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -235,12 +276,16 @@ def main(argv=None):
     r.add_argument("--rows", nargs="*", default=list(ROWS))
     c = sub.add_parser("compression", help="P(phi) of the compression from the rows' H5MD files")
     c.add_argument("--rows", nargs="*", default=list(ROWS))
+    sub.add_parser("curves", help="P_x / Eq. 33 against phi / phi_init of issue 8's row groups, from their H5MD files")
     t = sub.add_parser("table")
     t.add_argument("--results", default=OUT, help="folder of row JSONs (default: the current defaults' rows; "
                    "no_spanning_cap/ holds the rows run before the compression's spanning cap)")
     args = ap.parse_args(argv)
     if args.cmd == "compression":
         print(compression_pressure(args.rows))
+        return 0
+    if args.cmd == "curves":
+        print(stretch_curves(ISSUE_ROWS))
         return 0
     if args.cmd == "table":
         print(table(args.results))

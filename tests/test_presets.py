@@ -104,6 +104,33 @@ def test_prediction_is_steps_times_cost_and_is_printed(capsys, tmp_path):
         assert lo < p["eq33_Pa"] * p["pmax_mean_over_eq33"] < hi
 
 
+def test_calibration_reads_the_median_of_three_chunks(monkeypatch):
+    """One slow chunk (a hiccup right after another run) must not set the calibration."""
+    cfg = presets.config("draft", seed=5, n=64)
+    clock = {"cpu": 0.0, "wall": 0.0, "calls": 0}
+    durations = iter([1.0, 5.0, 2.0])  # the three timed chunks, in CPU seconds; the middle one a hiccup
+
+    class FakeSim:
+        def run(self, steps):
+            clock["calls"] += 1
+            if clock["calls"] > 1:  # call 1 is the warm-up
+                d = next(durations)
+                clock["cpu"] += d
+                clock["wall"] += 2 * d  # half a core
+        def close(self):
+            pass
+
+    import granular_fw.protocol.scene as scene
+    monkeypatch.setattr(scene, "build_simulation", lambda cfg, observers: FakeSim())
+    monkeypatch.setattr(presets.time, "process_time", lambda: clock["cpu"])
+    monkeypatch.setattr(presets.time, "perf_counter", lambda: clock["wall"])
+    cal = presets.calibrate(cfg, particle_steps=3 * 200 * 64)
+    ps = 200 * 64
+    assert cal["cpu_ns_per_particle_step"] == pytest.approx(2.0 / ps * 1e9)
+    assert cal["ns_per_particle_step"] == pytest.approx(4.0 / ps * 1e9)  # the wall time of the same chunk
+    assert cal["chunk_cpu_ns_per_particle_step"] == pytest.approx([1e9 / ps, 5e9 / ps, 2e9 / ps])
+
+
 @needs_study
 def test_prediction_uses_the_study_numbers():
     cfg = presets.config("draft")

@@ -253,14 +253,21 @@ def calibrate(cfg, particle_steps: float = 5e6) -> dict:
     sim = build_simulation(cfg, [VirialStress(every=window), EnergyLedger(every=window)])
     t1 = time.perf_counter()
     sim.run(100)
-    t2, c2 = time.perf_counter(), time.process_time()
-    steps = max(500, int(particle_steps / cfg.n))
-    sim.run(steps)
-    t3, c3 = time.perf_counter(), time.process_time()
+    t2 = time.perf_counter()
+    # three timed chunks, and the median one: a single ~1 s timing taken just after another run in the same
+    # process read 1.25x the others once (standard seed 12 of the preset check)
+    chunk = max(200, int(particle_steps / cfg.n / 3))
+    chunks = []
+    for _ in range(3):
+        w, c = time.perf_counter(), time.process_time()
+        sim.run(chunk)
+        chunks.append((time.process_time() - c, time.perf_counter() - w))
     sim.close()
-    ps = steps * cfg.n
-    return {"setup_s": t1 - t0, "warmup_s": t2 - t1, "steps": steps, "ns_per_particle_step": (t3 - t2) / ps * 1e9,
-            "cpu_ns_per_particle_step": (c3 - c2) / ps * 1e9}
+    cpu, wall = sorted(chunks)[1]
+    ps = chunk * cfg.n
+    return {"setup_s": t1 - t0, "warmup_s": t2 - t1, "steps": 3 * chunk, "ns_per_particle_step": wall / ps * 1e9,
+            "cpu_ns_per_particle_step": cpu / ps * 1e9,
+            "chunk_cpu_ns_per_particle_step": [c / ps * 1e9 for c, _ in chunks]}
 
 
 def predict(cfg, calibrate_now: bool | dict = False, study=None) -> dict:
