@@ -803,8 +803,9 @@ def cmd_summarize(args):
     study["collisions"] = col["rows"] if col else None
     if not args.no_write:
         tree = os.path.join(ROOT, "granular_fw", "protocol", "accuracy_study.json")
-        for p in dict.fromkeys([tree, presets.STUDY_PATH]):
-            atomic_write_json(p, study)
+        if not args.keep_study:
+            for p in dict.fromkeys([tree, presets.STUDY_PATH]):
+                atomic_write_json(p, study)
         atomic_write_json(os.path.join(RESULTS, "summary.json"), {"rows": rows, "study": study})
         pareto_plot(rows, study, col, os.path.join(IMG, "accuracy_pareto.png"))
     print(table_md(rows))
@@ -900,6 +901,9 @@ def main(argv=None):
     sp.set_defaults(func=cmd_collisions)
     sp = sub.add_parser("summarize")
     sp.add_argument("--no-write", action="store_true")
+    sp.add_argument("--keep-study", action="store_true",
+                    help="write the table, summary.json and the plot, but keep the presets' accuracy_study.json "
+                         "(the numbers the preset check was made against)")
     sp.set_defaults(func=cmd_summarize)
     sp = sub.add_parser("check")
     sp.add_argument("--presets", nargs="*", help="default: all")

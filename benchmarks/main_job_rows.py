@@ -227,11 +227,32 @@ def compression_pressure(names, phis=(0.03, 0.04, 0.05, 0.07, 0.09), out=OUT) ->
     return "\n".join(lines)
 
 
+def _stretch_series(name, out=OUT):
+    """(the row's JSON, phi / phi_init, P_x) of the stretch's 1e4-step windows, from the row's H5MD file in
+    ``out``/runs (kept locally, not committed), or None where the file is missing or is not the JSON's run."""
+    import h5py
+    import numpy as np
+
+    path, js = os.path.join(out, "runs", name + ".h5"), os.path.join(out, name + ".json")
+    if not (os.path.exists(path) and os.path.exists(js)):
+        return None
+    with open(js) as fh:
+        res = json.load(fh)
+    with h5py.File(path, "r") as f:
+        o = f["observables"]
+        steps, px, phi = (o[k][:] for k in ("tensile_stress/step", "tensile_stress/value", "filling_factor/value"))
+    m = steps > res["steps"] - res["stretch_steps"]  # the stretch is the last stage
+    if not np.isclose(px[m].max(), res["tensile_strength_Pa"], rtol=1e-9, atol=0):
+        print(f"{name}: its H5MD file is not the run of its JSON (peak {px[m].max():.6g} against "
+              f"{res['tensile_strength_Pa']:.6g} Pa); left out", file=sys.stderr)
+        return None
+    return res, phi[m] / res["phi_init"], px[m]
+
+
 def stretch_curves(groups, edges=tuple(round(0.3 + 0.05 * i, 2) for i in range(15)), out=OUT) -> str:
     """The stretch's P_x / Eq. 33 against phi / phi_init (the mean of the 1e4-step windows in each bin of
-    phi / phi_init, then the mean over a group's seeds), from the rows' H5MD files in ``out``/runs: the shape
-    of the stress-strain curve, which the single number P_max hides."""
-    import h5py
+    phi / phi_init, then the mean over a group's seeds): the shape of the stress-strain curve, which the
+    single number P_max hides."""
     import numpy as np
 
     centres = [0.5 * (a + b) for a, b in zip(edges[:-1], edges[1:])]
@@ -239,32 +260,53 @@ def stretch_curves(groups, edges=tuple(round(0.3 + 0.05 * i, 2) for i in range(1
              "|" + "---|" * (len(centres) + 2)]
     for label, names in groups.items():
         curves = []
-        for name in names:
-            path = os.path.join(out, "runs", name + ".h5")
-            js = os.path.join(out, name + ".json")
-            if not (os.path.exists(path) and os.path.exists(js)):
-                continue
-            with open(js) as fh:
-                res = json.load(fh)
-            eq33 = res["eq33_prediction_Pa"]
-            with h5py.File(path, "r") as f:
-                o = f["observables"]
-                steps, px, phi = (o[k][:] for k in ("tensile_stress/step", "tensile_stress/value", "filling_factor/value"))
-                stage_steps, stage = o["stage/step"][:], o["stage/value"][:]
-            start = stage_steps[int(np.argmax(stage == stage.max()))]  # the last stage is the stretch
-            m = steps > start
-            if not np.isclose(px[m].max(), res["tensile_strength_Pa"], rtol=1e-9, atol=0):
-                print(f"{name}: its H5MD file is not the run of its JSON (peak {px[m].max():.6g} against "
-                      f"{res['tensile_strength_Pa']:.6g} Pa); left out", file=sys.stderr)
-                continue
-            x = phi[m] / phi[m][0]
+        for series in filter(None, (_stretch_series(n, out) for n in names)):
+            res, x, px = series
             idx = np.digitize(x, edges) - 1
-            curves.append([px[m][idx == i].mean() / eq33 if (idx == i).any() else np.nan for i in range(len(centres))])
+            curves.append([px[idx == i].mean() / res["eq33_prediction_Pa"] if (idx == i).any() else np.nan
+                           for i in range(len(centres))])
         if not curves:
             continue
-        mean = np.nanmean(np.array(curves), axis=0) if len(curves) > 1 else np.array(curves[0])
+        with np.errstate(all="ignore"):
+            mean = np.nanmean(np.array(curves), axis=0)
         lines.append(f"| {label} ({len(curves)}) | " + " | ".join("" if v != v else f"{v:.2f}" for v in mean)
                      + f" | {np.nanmax(mean):.2f} |")
+    return "\n".join(lines)
+
+
+def stress_scales(groups, early=(0.75, 0.9), out=OUT) -> str:
+    """The two stress scales of a stretch, per row group: the early stress (the mean P_x while phi / phi_init
+    is in ``early``, i.e. before any contact breaks in numbers) against the rolling scale, K13b's compressive
+    strength (T19 Eq. 9, ~ E_roll / r0^3), and the peak against the breaking scale, Eq. 33 (~ F_c / r0^2).
+    The two scales differ by E_roll / (F_c r0) ~ xi_crit / r0."""
+    import statistics
+
+    import numpy as np
+
+    lines = ["| rows | seeds | xi_crit / r0 | early P_x / Eq. 9 | early P_x / Eq. 33 | P_max / Eq. 33 |",
+             "|---|---|---|---|---|---|"]
+
+    def ms(v):
+        return f"{statistics.fmean(v):.2f}" + (f" ± {statistics.stdev(v):.2f}" if len(v) > 1 else "")
+
+    for label, names in groups.items():
+        e9, e33, pk, xr = [], [], [], set()
+        for series in filter(None, (_stretch_series(n, out) for n in names)):
+            res, x, px = series
+            sel = (x > early[0]) & (x < early[1])
+            if not sel.any():
+                continue
+            st = res["setting"]
+            from granular_fw.materials import material
+
+            mat = material(st.get("material", "ice"))
+            xi = st.get("critical_rolling_displacement", mat.critical_rolling_displacement)
+            xr.add(f"{xi / st.get('radius', 1e-7):.2g}")
+            e9.append(float(np.mean(px[sel])) / res["compressive_strength_eq9_Pa"])
+            e33.append(float(np.mean(px[sel])) / res["eq33_prediction_Pa"])
+            pk.append(res["tensile_strength_coarse_Pa"] / res["eq33_prediction_Pa"])
+        if e9:
+            lines.append(f"| {label} | {len(e9)} | {' / '.join(sorted(xr))} | {ms(e9)} | {ms(e33)} | {ms(pk)} |")
     return "\n".join(lines)
 
 
@@ -277,6 +319,7 @@ def main(argv=None):
     c = sub.add_parser("compression", help="P(phi) of the compression from the rows' H5MD files")
     c.add_argument("--rows", nargs="*", default=list(ROWS))
     sub.add_parser("curves", help="P_x / Eq. 33 against phi / phi_init of issue 8's row groups, from their H5MD files")
+    sub.add_parser("scales", help="the early stress against Eq. 9 and the peak against Eq. 33, per row group")
     t = sub.add_parser("table")
     t.add_argument("--results", default=OUT, help="folder of row JSONs (default: the current defaults' rows; "
                    "no_spanning_cap/ holds the rows run before the compression's spanning cap)")
@@ -286,6 +329,9 @@ def main(argv=None):
         return 0
     if args.cmd == "curves":
         print(stretch_curves(ISSUE_ROWS))
+        return 0
+    if args.cmd == "scales":
+        print(stress_scales(ISSUE_ROWS))
         return 0
     if args.cmd == "table":
         print(table(args.results))
