@@ -124,6 +124,11 @@ ISSUE_ROWS = {
                                                                   "r0_0.9um_xi_72A_seed_3"],
 }
 
+# issue 8's eight rows, each over seeds 1-3 (the validation test's parameters; a row passes on its mean)
+ISSUE8_GROUPS = {label: ISSUE_ROWS[label][:3] for label in (
+    "ice r0 = 0.1 um (default)", "gamma = 50 mJ m^-2", "gamma = 25 mJ m^-2", "xi_crit = 2 A", "xi_crit = 32 A",
+    "ice r0 = 0.3 um", "ice r0 = 0.9 um", "silicate r0 = 0.6 um")}
+
 PASS_RATIO = 1.5
 PEAK_RANGE = (0.35, 0.75)
 
