@@ -473,7 +473,7 @@ def _stat(xs):
             "max": float(np.max(np.abs(xs)))}
 
 
-def summarize(runs, stage_prefix=("n256", "n1024")):
+def summarize(runs, stage_prefix=("n256", "n1024", "n4096")):
     """Per knob and value: errors against the knob's reference on the same seeds, cost."""
     study = [r for r in runs if r["name"].split("__")[0] in stage_prefix]
     rows, base = [], {}
