@@ -279,6 +279,44 @@ def stretch_curves(groups, edges=tuple(round(0.3 + 0.05 * i, 2) for i in range(1
     return "\n".join(lines)
 
 
+def plot_curves(groups, path, out=OUT):
+    """Two panels: P_x / Eq. 33 and P_x / Eq. 9 against phi / phi_init, one line per run (10^4-step windows,
+    smoothed over 5 windows), coloured by xi_crit / r0: the breaking and the rolling scale."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from granular_fw.materials import material
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    cmap = plt.get_cmap("viridis")
+    lo, hi = np.log(8e-4), np.log(4e-2)
+    for label, names in groups.items():
+        for k, series in enumerate(filter(None, (_stretch_series(n, out) for n in names))):
+            res, x, px = series
+            st = res["setting"]
+            xi = st.get("critical_rolling_displacement", material(st.get("material", "ice")).critical_rolling_displacement)
+            c = cmap((np.log(xi / st.get("radius", 1e-7)) - lo) / (hi - lo))
+            sm = np.convolve(px, np.ones(5) / 5, mode="same")
+            for ax, scale in zip(axes, (res["eq33_prediction_Pa"], res["compressive_strength_eq9_Pa"])):
+                ax.plot(x, sm / scale, color=c, lw=0.8, alpha=0.8, label=label if k == 0 and ax is axes[0] else None)
+    for ax, name in zip(axes, ("Eq. 33 (breaking, ~ F_c / r0^2)", "Eq. 9 (rolling, ~ E_roll / r0^3)")):
+        ax.set_xlabel("phi / phi_init")
+        ax.set_ylabel(f"P_x / {name.split(' (')[0]}")
+        ax.set_title(f"stress against {name}", fontsize=9)
+        ax.invert_xaxis()
+    axes[1].set_yscale("log")
+    axes[1].set_ylim(0.1, None)
+    sc = plt.cm.ScalarMappable(cmap=cmap, norm=matplotlib.colors.LogNorm(vmin=np.exp(lo), vmax=np.exp(hi)))
+    fig.colorbar(sc, ax=axes, label="xi_crit / r0")
+    axes[0].legend(fontsize=6, loc="upper left")
+    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def stress_scales(groups, early=(0.75, 0.9), out=OUT) -> str:
     """The two stress scales of a stretch, per row group: the early stress (the mean P_x while phi / phi_init
     is in ``early``, i.e. before any contact breaks in numbers) against the rolling scale, K13b's compressive
@@ -323,7 +361,8 @@ def main(argv=None):
     r.add_argument("--rows", nargs="*", default=list(ROWS))
     c = sub.add_parser("compression", help="P(phi) of the compression from the rows' H5MD files")
     c.add_argument("--rows", nargs="*", default=list(ROWS))
-    sub.add_parser("curves", help="P_x / Eq. 33 against phi / phi_init of issue 8's row groups, from their H5MD files")
+    cv = sub.add_parser("curves", help="P_x / Eq. 33 against phi / phi_init of issue 8's row groups, from their H5MD files")
+    cv.add_argument("--plot", metavar="PNG", help="also draw every run against Eq. 33 and Eq. 9")
     sub.add_parser("scales", help="the early stress against Eq. 9 and the peak against Eq. 33, per row group")
     t = sub.add_parser("table")
     t.add_argument("--results", default=OUT, help="folder of row JSONs (default: the current defaults' rows; "
@@ -334,6 +373,9 @@ def main(argv=None):
         return 0
     if args.cmd == "curves":
         print(stretch_curves(ISSUE_ROWS))
+        if args.plot:
+            groups = {k: v for k, v in ISSUE_ROWS.items() if "face-speed" not in k and "stop on" not in k}
+            plot_curves(groups, args.plot)
         return 0
     if args.cmd == "scales":
         print(stress_scales(ISSUE_ROWS))
