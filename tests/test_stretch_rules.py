@@ -208,3 +208,17 @@ def test_compression_start_choice(tmp_path):
     a = build_simulation(TensileConfig(**SMALL), [])
     b = build_simulation(TensileConfig(**SMALL, compression_start="isolated"), [])
     assert a.filling_factor() > b.filling_factor()
+
+
+def test_runs_outside_t19s_xi_over_r0_range_say_so():
+    """r0 = 0.9 um with xi_crit = 8 A (xi/r0 = 8.9e-4) is below the range where T19 tested Eq. 33's xi
+    independence: the run says so and what this model gives there; the fiducial point says nothing."""
+    from granular_fw.protocol.cli import xi_note
+    from granular_fw.protocol.config import TensileConfig
+
+    note = xi_note(TensileConfig(radius=0.9e-6))
+    assert note is not None and "0.00089" in note
+    assert f"{0.93 * (8e-10 / 0.9e-6 / 8e-3) ** 0.2:.2f}" in note
+    assert xi_note(TensileConfig()) is None
+    assert xi_note(TensileConfig(critical_rolling_displacement=2e-10)) is None  # 2e-3: the range's edge
+    assert xi_note(TensileConfig(critical_rolling_displacement=64e-10)) is not None  # 6.4e-2, above it

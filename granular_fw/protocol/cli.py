@@ -127,12 +127,35 @@ def _check_outputs(args, checkpoint=False):
         check_output_path(os.path.join(args.states, "state_phi0.h5"), what="--states")
 
 
+# T19 tested Eq. 33's independence of xi_crit over xi_crit / r0 = 2 A / 0.1 um to 32 A / 0.1 um (their Fig. 8)
+XI_OVER_R0_TESTED = (2e-3, 3.2e-2)
+
+
+def xi_note(cfg) -> str | None:
+    """A line for runs whose xi_crit / r0 lies outside the range in which T19 tested that Eq. 33 does not
+    depend on xi_crit: there the model's P_max / Eq. 33 follows ~0.93 (xi_crit / r0 / 8e-3)^0.20, a fit over
+    ten N = 1024 row groups at phi_init = 0.1 (docs/tensile.md, "Two stress scales"); None elsewhere."""
+    c = getattr(cfg.model(), "constants", None)
+    xi = getattr(c, "xi_roll_crit", None)
+    if not xi or cfg.model().tensile_strength_prediction(cfg.phi_init) is None:
+        return None
+    ratio = xi / c.r0
+    if XI_OVER_R0_TESTED[0] <= ratio <= XI_OVER_R0_TESTED[1]:
+        return None
+    return (f"note: xi_crit / r0 = {ratio:.2g} is outside {XI_OVER_R0_TESTED[0]:g}-{XI_OVER_R0_TESTED[1]:g}, where T19 "
+            f"tested that Eq. 33 does not depend on xi_crit; at phi_init = 0.1 this model gives P_max / Eq. 33 ~ "
+            f"0.93 (xi_crit/r0 / 8e-3)^0.20 = {0.93 * (ratio / 8e-3) ** 0.2:.2f} (docs/tensile.md, 'Two stress scales')")
+
+
 def _cmd_tensile(args):
     from .tensile import run_tensile
 
     _check_outputs(args, checkpoint=True)
     cfg = _config(args)
     cfg.check()  # refuse a dynamic stretch before building anything
+    note = xi_note(cfg)
+    if note:
+        print(note, flush=True)
     if args.accuracy:  # predicted wall time and P_max band, from docs/accuracy.md's study
         from .presets import announce
 
