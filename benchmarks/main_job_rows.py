@@ -317,7 +317,11 @@ def plot_curves(groups, path, out=OUT):
     plt.close(fig)
 
 
-def stress_scales(groups, early=(0.75, 0.9), out=OUT) -> str:
+# groups that repeat another's runs under an earlier rule or another compression: kept out of the fit
+FIT_EXCLUDE = ("ice r0 = 0.9 um", "ice r0 = 0.1 um, no face-speed cap before spanning")
+
+
+def stress_scales(groups, early=(0.75, 0.9), out=OUT, fit_exclude=FIT_EXCLUDE) -> str:
     """The two stress scales of a stretch, per row group: the early stress (the mean P_x while phi / phi_init
     is in ``early``, i.e. before any contact breaks in numbers) against the rolling scale, K13b's compressive
     strength (T19 Eq. 9, ~ E_roll / r0^3), and the peak against the breaking scale, Eq. 33 (~ F_c / r0^2).
@@ -328,6 +332,7 @@ def stress_scales(groups, early=(0.75, 0.9), out=OUT) -> str:
 
     lines = ["| rows | seeds | xi_crit / r0 | early P_x / Eq. 9 | early P_x / Eq. 33 | P_max / Eq. 33 |",
              "|---|---|---|---|---|---|"]
+    fit = []
 
     def ms(v):
         return f"{statistics.fmean(v):.2f}" + (f" ± {statistics.stdev(v):.2f}" if len(v) > 1 else "")
@@ -350,6 +355,19 @@ def stress_scales(groups, early=(0.75, 0.9), out=OUT) -> str:
             pk.append(res["tensile_strength_coarse_Pa"] / res["eq33_prediction_Pa"])
         if e9:
             lines.append(f"| {label} | {len(e9)} | {' / '.join(sorted(xr))} | {ms(e9)} | {ms(e33)} | {ms(pk)} |")
+            if label not in fit_exclude and len(xr) == 1:
+                fit.append((float(next(iter(xr))), statistics.fmean(pk), len(pk)))
+    if len(fit) >= 3:
+        # P_max / Eq. 33 = A (xi/r0 / 8e-3)^b over the group means, weighted by their seeds
+        x = np.log([f[0] / 8e-3 for f in fit])
+        y = np.log([f[1] for f in fit])
+        w = np.array([f[2] for f in fit], float)
+        a_mat = np.vstack([x, np.ones_like(x)]).T
+        beta = np.linalg.solve(a_mat.T @ (w[:, None] * a_mat), a_mat.T @ (w * y))
+        r = y - a_mat @ beta
+        cov = np.linalg.inv(a_mat.T @ (w[:, None] * a_mat)) * float(r @ (w * r)) / (len(y) - 2)
+        lines += ["", f"P_max / Eq. 33 = {np.exp(beta[1]):.2f} (xi_crit/r0 / 8e-3)^({beta[0]:.2f} +- "
+                      f"{np.sqrt(cov[0, 0]):.2f}) over {len(fit)} groups (weighted by seeds)"]
     return "\n".join(lines)
 
 
