@@ -130,6 +130,9 @@ def _runs(stage):
         add("baseline", None, [4, 5], n=1024, stage_name="n1024")
         add("vb_ratio", 0.1, [1], n=1024, stage_name="n1024")
         add("beta", 0.5, [1], n=1024, stage_name="n1024")
+    elif stage == "n256_dt":  # is dt = 0.02 t_c's -27 % on seeds 1-3 a dt effect or realisation noise?
+        for v in (0.05, 0.02):
+            add("dt_over_tc", v, [4, 5, 6], stage_name="n256")
     elif stage == "n4096":  # N as a knob beyond 1024: one seed is ~30 min of CPU
         add("baseline", None, [1], n=4096)
     elif stage == "presets":
@@ -148,7 +151,7 @@ def _runs(stage):
     return out
 
 
-STAGES = ["core", "floor", "cal1024", "presets_paper", "n256", "n256_seeds", "n256_more", "n1024", "n1024_more", "n4096", "presets", "presets_more", "check"]
+STAGES = ["core", "floor", "cal1024", "presets_paper", "n256", "n256_seeds", "n256_more", "n1024", "n1024_more", "n256_dt", "n4096", "presets", "presets_more", "check"]
 
 
 def atomic_write_json(path, data):
