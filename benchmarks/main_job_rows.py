@@ -98,6 +98,10 @@ ROWS = {
     "r0_0.9um_xi_72A": {"radius": 0.9e-6, "critical_rolling_displacement": 72e-10},
     "r0_0.9um_xi_72A_seed_2": {"radius": 0.9e-6, "critical_rolling_displacement": 72e-10, "seed": 2},
     "r0_0.9um_xi_72A_seed_3": {"radius": 0.9e-6, "critical_rolling_displacement": 72e-10, "seed": 3},
+    "xi_0.89A_seed_4": {"critical_rolling_displacement": 8e-10 / 9, "seed": 4},
+    "xi_0.89A_seed_5": {"critical_rolling_displacement": 8e-10 / 9, "seed": 5},
+    "r0_0.9um_xi_72A_seed_4": {"radius": 0.9e-6, "critical_rolling_displacement": 72e-10, "seed": 4},
+    "r0_0.9um_xi_72A_seed_5": {"radius": 0.9e-6, "critical_rolling_displacement": 72e-10, "seed": 5},
     "seed_4": {"seed": 4},
     "seed_5": {"seed": 5},
 }
@@ -119,9 +123,11 @@ ISSUE_ROWS = {
     "xi_crit = 32 A": ["xi_32A", "xi_32A_seed_2", "xi_32A_seed_3"],
     "silicate r0 = 0.6 um": ["silicate_0.6um", "silicate_seed_2", "silicate_seed_3"],
     # not issue 8 rows: the xi_crit / r0 check of the r0 = 0.9 um shortfall
-    "ice r0 = 0.1 um, xi_crit = 0.89 A (xi_crit / r0 of r0 = 0.9 um)": ["xi_0.89A", "xi_0.89A_seed_2", "xi_0.89A_seed_3"],
+    "ice r0 = 0.1 um, xi_crit = 0.89 A (xi_crit / r0 of r0 = 0.9 um)": ["xi_0.89A", "xi_0.89A_seed_2", "xi_0.89A_seed_3",
+                                                                          "xi_0.89A_seed_4", "xi_0.89A_seed_5"],
     "ice r0 = 0.9 um, xi_crit = 72 A (the fiducial xi_crit / r0)": ["r0_0.9um_xi_72A", "r0_0.9um_xi_72A_seed_2",
-                                                                  "r0_0.9um_xi_72A_seed_3"],
+                                                                  "r0_0.9um_xi_72A_seed_3", "r0_0.9um_xi_72A_seed_4",
+                                                                  "r0_0.9um_xi_72A_seed_5"],
 }
 
 # issue 8's eight rows, each over seeds 1-3 (the validation test's parameters; a row passes on its mean)
