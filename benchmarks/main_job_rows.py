@@ -323,6 +323,36 @@ def plot_curves(groups, path, out=OUT):
     plt.close(fig)
 
 
+def dissipation_shares(names, segments=((0.75, 0.9), (0.4, 0.6)), out=OUT) -> str:
+    """Which mechanism dissipates the work of the stretch, in two ranges of phi / phi_init (before the
+    peak, and around it): each channel's share of the energy dissipated there, from the ledger series of
+    the rows' H5MD files (T19 Fig. 9's channels)."""
+    import h5py
+    import numpy as np
+
+    chans = ("rolling", "twisting", "sliding", "normal", "damping")
+    head = " | ".join(f"{c} {lo:g}-{hi:g}" for lo, hi in segments for c in chans)
+    lines = [f"| row | {head} |", "|" + "---|" * (1 + len(chans) * len(segments))]
+    for name in names:
+        series = _stretch_series(name, out)
+        if series is None:
+            continue
+        res = series[0]
+        with h5py.File(os.path.join(out, "runs", name + ".h5"), "r") as f:
+            e = f["observables/energy"]
+            st = e["total/step"][:]
+            x = np.interp(st, f["observables/filling_factor/step"][:], f["observables/filling_factor/value"][:]) / res["phi_init"]
+            d = {c: e[f"dissipated_{c}/value"][:] for c in chans}
+        cells = []
+        for lo, hi in segments:
+            sel = np.flatnonzero((st > res["steps"] - res["stretch_steps"]) & (x >= lo) & (x <= hi))
+            inc = {c: (d[c][sel[-1]] - d[c][sel[0]]) if len(sel) > 1 else np.nan for c in chans}
+            tot = sum(inc.values())
+            cells += [f"{inc[c] / tot:.2f}" if tot > 0 else "" for c in chans]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 # groups that repeat another's runs under an earlier rule or another compression: kept out of the fit
 FIT_EXCLUDE = ("ice r0 = 0.9 um", "ice r0 = 0.1 um, no face-speed cap before spanning")
 
@@ -388,6 +418,9 @@ def main(argv=None):
     cv = sub.add_parser("curves", help="P_x / Eq. 33 against phi / phi_init of issue 8's row groups, from their H5MD files")
     cv.add_argument("--plot", metavar="PNG", help="also draw every run against Eq. 33 and Eq. 9")
     sub.add_parser("scales", help="the early stress against Eq. 9 and the peak against Eq. 33, per row group")
+    ds = sub.add_parser("dissipation", help="each dissipation channel's share before and around the peak")
+    ds.add_argument("--rows", nargs="*", default=["default", "seed_2", "r0_0.9um", "r0_0.9um_seed_2", "r0_0.9um_xi_72A",
+                                                  "xi_0.89A", "xi_2A", "xi_32A", "r0_0.3um", "silicate_0.6um"])
     t = sub.add_parser("table")
     t.add_argument("--results", default=OUT, help="folder of row JSONs (default: the current defaults' rows; "
                    "no_spanning_cap/ holds the rows run before the compression's spanning cap)")
@@ -400,6 +433,9 @@ def main(argv=None):
         if args.plot:
             groups = {k: v for k, v in ISSUE_ROWS.items() if "face-speed" not in k and "stop on" not in k}
             plot_curves(groups, args.plot)
+        return 0
+    if args.cmd == "dissipation":
+        print(dissipation_shares(args.rows))
         return 0
     if args.cmd == "scales":
         print(stress_scales(ISSUE_ROWS))
