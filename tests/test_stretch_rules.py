@@ -218,7 +218,7 @@ def test_runs_outside_t19s_xi_over_r0_range_say_so():
 
     note = xi_note(TensileConfig(radius=0.9e-6))
     assert note is not None and "0.00089" in note
-    assert f"{0.93 * (8e-10 / 0.9e-6 / 8e-3) ** 0.19:.2f}" in note
+    assert f"{0.94 * (8e-10 / 0.9e-6 / 8e-3) ** 0.19:.2f}" in note
     assert xi_note(TensileConfig()) is None
     assert xi_note(TensileConfig(critical_rolling_displacement=2e-10)) is None  # 2e-3: the range's edge
     assert xi_note(TensileConfig(critical_rolling_displacement=64e-10)) is not None  # 6.4e-2, above it

@@ -133,7 +133,7 @@ XI_OVER_R0_TESTED = (2e-3, 3.2e-2)
 
 def xi_note(cfg) -> str | None:
     """A line for runs whose xi_crit / r0 lies outside the range in which T19 tested that Eq. 33 does not
-    depend on xi_crit: there the model's P_max / Eq. 33 follows ~0.93 (xi_crit / r0 / 8e-3)^0.19, a fit over
+    depend on xi_crit: there the model's P_max / Eq. 33 follows ~0.94 (xi_crit / r0 / 8e-3)^0.19, a fit over
     ten N = 1024 row groups at phi_init = 0.1 (docs/tensile.md, "Two stress scales"); None elsewhere."""
     c = getattr(cfg.model(), "constants", None)
     xi = getattr(c, "xi_roll_crit", None)
@@ -144,7 +144,7 @@ def xi_note(cfg) -> str | None:
         return None
     return (f"note: xi_crit / r0 = {ratio:.2g} is outside {XI_OVER_R0_TESTED[0]:g}-{XI_OVER_R0_TESTED[1]:g}, where T19 "
             f"tested that Eq. 33 does not depend on xi_crit; at phi_init = 0.1 this model gives P_max / Eq. 33 ~ "
-            f"0.93 (xi_crit/r0 / 8e-3)^0.19 = {0.93 * (ratio / 8e-3) ** 0.19:.2f} (docs/tensile.md, 'Two stress scales')")
+            f"0.94 (xi_crit/r0 / 8e-3)^0.19 = {0.94 * (ratio / 8e-3) ** 0.19:.2f} (docs/tensile.md, 'Two stress scales')")
 
 
 def _cmd_tensile(args):
