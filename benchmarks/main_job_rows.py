@@ -238,6 +238,15 @@ def compression_pressure(names, phis=(0.03, 0.04, 0.05, 0.07, 0.09), out=OUT) ->
     return "\n".join(lines)
 
 
+def _xi_over_r0(res) -> float:
+    """xi_crit / r0 of a row's run, from its recorded settings (the material's xi_crit unless overridden)."""
+    from granular_fw.materials import material
+
+    st = res["setting"]
+    xi = st.get("critical_rolling_displacement", material(st.get("material", "ice")).critical_rolling_displacement)
+    return xi / st.get("radius", material(st.get("material", "ice")).radius)
+
+
 def _stretch_series(name, out=OUT):
     """(the row's JSON, phi / phi_init, P_x) of the stretch's 1e4-step windows, from the row's H5MD file in
     ``out``/runs (kept locally, not committed), or None where the file is missing or is not the JSON's run."""
@@ -294,17 +303,13 @@ def plot_curves(groups, path, out=OUT):
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from granular_fw.materials import material
-
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     cmap = plt.get_cmap("viridis")
     lo, hi = np.log(8e-4), np.log(4e-2)
     for label, names in groups.items():
         for k, series in enumerate(filter(None, (_stretch_series(n, out) for n in names))):
             res, x, px = series
-            st = res["setting"]
-            xi = st.get("critical_rolling_displacement", material(st.get("material", "ice")).critical_rolling_displacement)
-            c = cmap((np.log(xi / st.get("radius", 1e-7)) - lo) / (hi - lo))
+            c = cmap((np.log(_xi_over_r0(res)) - lo) / (hi - lo))
             sm = np.convolve(px, np.ones(5) / 5, mode="same")
             for ax, scale in zip(axes, (res["eq33_prediction_Pa"], res["compressive_strength_eq9_Pa"])):
                 ax.plot(x, sm / scale, color=c, lw=0.8, alpha=0.8, label=label if k == 0 and ax is axes[0] else None)
@@ -380,12 +385,7 @@ def stress_scales(groups, early=(0.75, 0.9), out=OUT, fit_exclude=FIT_EXCLUDE) -
             sel = (x > early[0]) & (x < early[1])
             if not sel.any():
                 continue
-            st = res["setting"]
-            from granular_fw.materials import material
-
-            mat = material(st.get("material", "ice"))
-            xi = st.get("critical_rolling_displacement", mat.critical_rolling_displacement)
-            xr.add(f"{xi / st.get('radius', 1e-7):.2g}")
+            xr.add(f"{_xi_over_r0(res):.2g}")
             e9.append(float(np.mean(px[sel])) / res["compressive_strength_eq9_Pa"])
             e33.append(float(np.mean(px[sel])) / res["eq33_prediction_Pa"])
             pk.append(res["tensile_strength_coarse_Pa"] / res["eq33_prediction_Pa"])

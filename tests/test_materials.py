@@ -93,3 +93,16 @@ def test_material_cli():
                 "rolling_energy", "sound_speed_coefficient", "dyn", "erg"):
         assert key in out
     assert "4.71239e-08 N" in out and "4.71239e-03 dyn" in out
+
+
+def test_rolling_over_breaking_scale_is_4_pi_xi_over_r0():
+    """docs/tensile.md "Two stress scales": E_roll / (F_c r0) = 6 pi^2 gamma r0 xi / (3 pi gamma (r0/2) r0)
+    = 4 pi xi_crit / r0, for any material, radius and xi_crit (E_roll as the model defines it, T19 Eq. 1
+    with r0; F_c = 3 pi gamma R)."""
+    import math
+
+    from granular_fw.materials import derived, material
+
+    for name, r0, xi in (("ice", 1e-7, 8e-10), ("ice", 9e-7, 8e-10), ("silicate", 6e-7, 2e-9), ("ice", 1e-7, 32e-10)):
+        c = derived(material(name, radius=r0, critical_rolling_displacement=xi))
+        assert c.rolling_energy / (c.critical_force * r0) == pytest.approx(4 * math.pi * xi / r0, rel=1e-12)

@@ -129,22 +129,28 @@ def _check_outputs(args, checkpoint=False):
 
 # T19 tested Eq. 33's independence of xi_crit over xi_crit / r0 = 2 A / 0.1 um to 32 A / 0.1 um (their Fig. 8)
 XI_OVER_R0_TESTED = (2e-3, 3.2e-2)
+# this model's P_max / Eq. 33 = A (xi_crit / r0 / 8e-3)^B: `python benchmarks/main_job_rows.py scales`, ten
+# N = 1024 row groups at phi_init = 0.1 (docs/tensile.md, "Two stress scales")
+XI_FIT_PREFACTOR, XI_FIT_EXPONENT = 0.94, 0.19
 
 
 def xi_note(cfg) -> str | None:
     """A line for runs whose xi_crit / r0 lies outside the range in which T19 tested that Eq. 33 does not
-    depend on xi_crit: there the model's P_max / Eq. 33 follows ~0.94 (xi_crit / r0 / 8e-3)^0.19, a fit over
-    ten N = 1024 row groups at phi_init = 0.1 (docs/tensile.md, "Two stress scales"); None elsewhere."""
-    c = getattr(cfg.model(), "constants", None)
+    depend on xi_crit, with this model's measured P_max / Eq. 33 there; None elsewhere, and for a law
+    without Eq. 33 or without rolling."""
+    model = cfg.model()
+    c = getattr(model, "constants", None)
     xi = getattr(c, "xi_roll_crit", None)
-    if not xi or cfg.model().tensile_strength_prediction(cfg.phi_init) is None:
+    if not xi or model.tensile_strength_prediction(cfg.phi_init) is None:
         return None
     ratio = xi / c.r0
     if XI_OVER_R0_TESTED[0] <= ratio <= XI_OVER_R0_TESTED[1]:
         return None
+    expect = XI_FIT_PREFACTOR * (ratio / 8e-3) ** XI_FIT_EXPONENT
     return (f"note: xi_crit / r0 = {ratio:.2g} is outside {XI_OVER_R0_TESTED[0]:g}-{XI_OVER_R0_TESTED[1]:g}, where T19 "
             f"tested that Eq. 33 does not depend on xi_crit; at phi_init = 0.1 this model gives P_max / Eq. 33 ~ "
-            f"0.94 (xi_crit/r0 / 8e-3)^0.19 = {0.94 * (ratio / 8e-3) ** 0.19:.2f} (docs/tensile.md, 'Two stress scales')")
+            f"{XI_FIT_PREFACTOR:g} (xi_crit/r0 / 8e-3)^{XI_FIT_EXPONENT:g} = {expect:.2f} "
+            f"(docs/tensile.md, 'Two stress scales')")
 
 
 def _cmd_tensile(args):

@@ -206,13 +206,12 @@ def compression_steps(cfg, phi_start: float, grid: int = 100) -> int:
     """Steps of the Compress stage from ``phi_start`` to phi_init: dlnL/dt = -min(C_v/t_c,
     2 beta c_s,eff(phi)/L), the rate re-set every ``grid`` steps as the stage does."""
     model = cfg.model()
-    dt, tc = model.default_dt(), model.collision_time()
+    dt = model.default_dt()
     v0 = cfg.n * 4.0 / 3.0 * math.pi * cfg.radius**3
     phi, steps = float(phi_start), 0
     while phi < cfg.phi_init:
-        L = (v0 / phi) ** (1.0 / 3.0)
         beta = Compress.speed_ratio_at(phi, cfg.n, cfg.max_speed_ratio, cfg.spanning_speed_ratio)
-        rate = min(cfg.compression_rate / tc, 2.0 * beta * float(model.network_sound_speed(phi)) / L)
+        rate = Compress.strain_rate_law(model, phi, (v0 / phi) ** (1.0 / 3.0), cfg.compression_rate, beta)
         phi *= math.exp(3.0 * rate * grid * dt)
         steps += grid
         if steps > 10**10:

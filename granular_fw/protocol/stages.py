@@ -71,14 +71,19 @@ class Compress(Protocol):
         if not (value > 0 and math.isfinite(value)):
             raise ValueError(f"compression rate C_v must be > 0, got {value!r}")
 
-    def _strain_rate(self, sim):
-        tc = sim.model.collision_time()
-        rate = self.rate / tc
-        beta = self.cap(self.max_speed_ratio, self.spanning_speed_ratio, self.spanning_phi > 0)
+    @staticmethod
+    def strain_rate_law(model, phi, edge, rate, beta):
+        """|dln L/dt| = min(C_v / t_c, 2 beta c_s,eff(phi) / L): K13b's constant rate C_v, with the face speed
+        capped at beta c_s,eff (T19 Eq. 10; beta None: no cap). The stage, its ETA and the presets' step
+        prediction all use this one law."""
+        r = rate / model.collision_time()
         if beta is not None:
-            cs = float(sim.model.network_sound_speed(sim.filling_factor()))
-            rate = min(rate, 2.0 * beta * cs / _edges(sim)[0])
-        return rate
+            r = min(r, 2.0 * beta * float(model.network_sound_speed(phi)) / edge)
+        return r
+
+    def _strain_rate(self, sim):
+        beta = self.cap(self.max_speed_ratio, self.spanning_speed_ratio, self.spanning_phi > 0)
+        return self.strain_rate_law(sim.model, sim.filling_factor(), _edges(sim)[0], self.rate, beta)
 
     @staticmethod
     def spanning_phi_estimate(n: int) -> float:
@@ -148,7 +153,6 @@ class Compress(Protocol):
         phi, t = sim.filling_factor(), self.targets[-1]
         if phi >= t:
             return 0.0
-        tc = sim.model.collision_time()
         v = sim.volume * phi  # the monomers' volume: L(phi) = (v / phi)^(1/3)
         spans = self.spanning_phi > 0
         span_at = self.spanning_phi_estimate(sim.n)
@@ -156,12 +160,8 @@ class Compress(Protocol):
         total = 0.0
         for q in range(points):
             p = phi * math.exp((q + 0.5) * h)
-            rate = self.rate / tc
             beta = self.cap(self.max_speed_ratio, self.spanning_speed_ratio, spans or p >= span_at)
-            if beta is not None:
-                cs = float(sim.model.network_sound_speed(p))
-                rate = min(rate, 2.0 * beta * cs / (v / p) ** (1.0 / 3.0))
-            total += h / (3.0 * rate)
+            total += h / (3.0 * self.strain_rate_law(sim.model, p, (v / p) ** (1.0 / 3.0), self.rate, beta))
         return total / sim.dt
 
     def progress(self, sim):
