@@ -86,96 +86,209 @@ def _errorbar(ax, stats, scale=1.0, **kw):
     return x, m
 
 
+# the settings each figure varies; every other setting is held at one control value (control_rows)
+FIGURE_KEYS = {"fig5": ("phi_init",), "fig6": ("radius", "phi_init"), "fig7": ("surface_energy", "phi_init"),
+               "fig8": ("critical_rolling_displacement",), "fig11": ("phi_init",), "fig12": ("phi_init",),
+               "67p": ("phi_init",)}
+# fig4's panels: the setting of each and the committed grid that varies it
+FIG4_PANELS = (("n", "fig4_n", "N", 1.0), ("boundary_speed", "fig4_vb", "v_b [cm/s]", 100.0),
+               ("damping_coefficient", "fig4_kn", "k_n", 1.0))
+# the committed grid (grids/) each figure draws from when the sweep directory holds it
+FIGURE_GRIDS = {"fig4": tuple(p[1] for p in FIG4_PANELS), "fig5": ("fig5_phi",), "fig6": ("fig6_r0",),
+                "fig7": ("fig7_gamma",), "fig8": ("fig8_xi",), "fig11": ("fig11_silicate",),
+                "fig12": ("fig5_phi",), "67p": ("fig5_phi",)}
+_NOT_SETTINGS = ("seed", "threads", "initial_state", "frames")
+
+
+def _canonical(row):
+    """The row with the material's values filled in where it left gamma, xi_crit or v_b at the default, so
+    that a run naming the fiducial value and one leaving it out are the same setting."""
+    m = _material(row)
+    out = dict(row, radius=float(row["radius"]),
+               surface_energy=float(row.get("surface_energy") or m.surface_energy),
+               critical_rolling_displacement=float(row.get("critical_rolling_displacement")
+                                                   or m.critical_rolling_displacement))
+    if out.get("boundary_speed") is None and out.get("boundary_speed_m_s") is not None:
+        out["boundary_speed"] = float(out["boundary_speed_m_s"])  # "auto": the resolved 0.2 c_s,eff
+    return out
+
+
+def _frozen(v):
+    import json
+
+    return json.dumps(v, sort_keys=True) if isinstance(v, (dict, list)) else v
+
+
+def control_rows(rows, vary):
+    """The finished runs of one control setting: group them by every setting other than ``vary`` and the
+    seed, and keep the group with the most distinct levels of ``vary`` (then the most runs). A sweep
+    directory holding several grids (or --quick's one grid) then gives each figure only the runs that
+    differ in what the figure varies, never a mean over, e.g., two materials or two phi_init."""
+    from .sweep.grid import config_keys
+
+    vary = tuple(vary)
+    keys = [k for k in config_keys() if k not in vary and k not in _NOT_SETTINGS]
+    groups = defaultdict(list)
+    for r in _ok(rows):
+        c = _canonical(r)
+        # "auto" v_b resolves per phi_init, so it is the control value "auto", not a number, unless varied
+        key_row = dict(c, boundary_speed=r.get("boundary_speed")) if "boundary_speed" not in vary else c
+        groups[tuple(_frozen(key_row.get(k)) for k in keys)].append(c)
+    if not groups:
+        return []
+    best = max(groups.values(), key=lambda g: (len({tuple(r.get(k) for k in vary) for r in g}), len(g)))
+    return best
+
+
 def fig4(rows, ax_set):
     axes = ax_set(1, 3, (12, 3.8))
-    for ax, key, label, scale in zip(axes, ("n", "boundary_speed", "damping_coefficient"),
-                                     ("N", "v_b [cm/s]", "k_n"), (1, 100, 1)):
-        st = seed_means(rows, key, value=lambda r: r[COARSE] / _eq33(r))
+    for ax, (key, _grid, label, scale) in zip(axes, FIG4_PANELS):
+        st = seed_means(control_rows(rows, (key,)), key, value=lambda r: r[COARSE] / _eq33(r))
         if st:
-            _errorbar(ax, st, scale)
+            _errorbar(ax, st, scale, label="simulation (seed mean, std)")
         ax.axhline(1.0, color="k", ls="--", lw=0.8, label="Eq. 33 (C = 0.12)")
         ax.set_xlabel(label)
         if key != "damping_coefficient":
             ax.set_xscale("log")
+        else:
+            ax.set_xscale("symlog", linthresh=0.01)  # k_n = 0 on the same axis as 0.01-1
+            ax.set_xlim(-0.002, 2.0)
         ax.set_ylabel(r"$P_{max}$ / Eq. 33")
     axes[0].legend(fontsize=7)
 
 
-def _vs_phi(rows, ax, material_rows=None, label="simulation"):
-    from .physics import tensile_strength_eq33
+def _power_fit(x, m):
+    """(slope, intercept) of log m against log x, or None for fewer than two levels."""
+    if len(x) < 2:
+        return None
+    return np.polyfit(np.log(x), np.log(m), 1)
 
-    st = seed_means(rows if material_rows is None else material_rows, "phi_init")
+
+def _vs_phi(rows, ax, label="simulation", eq9=False):
+    """P_max against phi_init: seed means, Eq. 33 (T19's C = 0.12), our power-law fit (Eq. 25's form)
+    and, for Fig. 5, K13b's compressive strength (Eq. 9)."""
+    from .physics import compressive_strength_eq9, tensile_strength_eq33
+
+    rows = control_rows(rows, ("phi_init",))
+    st = seed_means(rows, "phi_init")
     if not st:
         return
     x, m = _errorbar(ax, st, label=label + " (seed mean, std)")
-    row = _ok(rows if material_rows is None else material_rows)[0]
+    mat = _material(rows[0])
     g = np.geomspace(min(x) / 1.5, max(x) * 1.5, 50)
-    ax.loglog(g, tensile_strength_eq33(_material(row), g), "k--", lw=0.8, label="Eq. 33 (C = 0.12)")
-    a, lnp0 = np.polyfit(np.log(x), np.log(m), 1) if len(x) > 1 else (math.nan, math.nan)
-    if math.isfinite(a):
-        ax.loglog(g, np.exp(lnp0) * g**a, "r-", lw=0.8, label=rf"fit: $\phi^{{{a:.2f}}}$")
+    ax.loglog(g, tensile_strength_eq33(mat, g), "k--", lw=0.8, label="Eq. 33 (C = 0.12)")
+    # fitted up to phi_init = 0.3 where the points reach that far: at 0.5 the peak comes early and low
+    # (docs/results.md); a series that stops below 0.3 is fitted whole
+    keep = x <= C_PHI_MAX
+    fit = _power_fit(x[keep], m[keep])
+    if fit is not None:
+        a, lnp0 = fit
+        ax.loglog(g, np.exp(lnp0) * g**a, "b-", lw=0.8,
+                  label=rf"fit $\phi_{{init}} \leq$ {x[keep].max():g}: {np.exp(lnp0):.2g} Pa $\phi^{{{a:.2f}}}$")
+    if eq9:
+        ax.loglog(g, compressive_strength_eq9(mat, g), "y--", lw=0.8, label="Eq. 9 (compressive)")
     ax.set_xlabel(r"$\phi_{init}$")
     ax.set_ylabel(r"$P_{max}$ [Pa]")
     ax.legend(fontsize=7)
 
 
 def fig5(rows, ax_set):
-    _vs_phi(rows, ax_set(1, 1, (5, 4))[0])
+    _vs_phi(rows, ax_set(1, 1, (5, 4))[0], eq9=True)
 
 
-def _vs_param(rows, key, unit_scale, xlabel, exponent, ax_set):
-    ax = ax_set(1, 1, (5, 4))[0]
-    st = seed_means(rows, key)
-    if not st:
-        return
-    x, m = _errorbar(ax, st, unit_scale, label="simulation (seed mean, std)")
-    ref = _ok(rows)[0]
-    g = np.geomspace(min(x) / 1.5, max(x) * 1.5, 50)
-    x0 = np.array(list(st))[0] * unit_scale
-    pred0 = float(np.mean([_eq33(r) for r in _ok(rows) if r.get(key) == ref.get(key)]))
-    ax.loglog(g, pred0 * (g / (float(ref[key]) * unit_scale)) ** exponent, "k--", lw=0.8,
-              label=f"Eq. 31 slope {exponent:+g}")
-    if len(x) > 1:
-        b, c = np.polyfit(np.log(x), np.log(m), 1)
-        ax.loglog(g, np.exp(c) * g**b, "r-", lw=0.8, label=f"fit slope {b:+.2f}")
-    del x0
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(r"$P_{max}$ [Pa]")
-    ax.legend(fontsize=7)
+def _vs_phi_by(rows, key, unit_scale, unit, exponent, ax_set):
+    """T19 Figs. 6 and 7: P_max against phi_init, one series per level of ``key``, each with its own
+    Eq. 31 / 33 line (dashed); right, P_max / Eq. 33 against the level with the fitted exponent of
+    Eq. 31 (T19: ``exponent``)."""
+    from .physics import tensile_strength_eq33
+
+    left, right = ax_set(1, 2, (10, 4))
+    rows = control_rows(rows, (key, "phi_init"))
+    levels = sorted({r[key] for r in rows})
+    for k, level in enumerate(levels):
+        sel = [r for r in rows if r[key] == level]
+        st = seed_means(sel, "phi_init")
+        color = f"C{k}"
+        x, _ = _errorbar(left, st, color=color, label=f"{level * unit_scale:g} {unit}")
+        g = np.geomspace(min(x) / 1.3, max(x) * 1.3, 20)
+        left.loglog(g, tensile_strength_eq33(_material(sel[0]), g), "--", color=color, lw=0.8)
+    left.plot([], [], "k--", lw=0.8, label="Eq. 31 / 33 (C = 0.12)")
+    left.set_xlabel(r"$\phi_{init}$")
+    left.set_ylabel(r"$P_{max}$ [Pa]")
+    left.legend(fontsize=7)
+    for k, phi in enumerate(sorted({r["phi_init"] for r in rows})):
+        sel = [r for r in rows if r["phi_init"] == phi]
+        st = seed_means(sel, key, value=lambda r: r[COARSE] / _eq33(r))
+        x, m = _errorbar(right, st, unit_scale, color=f"C{k + 3}", label=rf"$\phi_{{init}}$ = {phi:g}")
+        # the fitted exponent of P_max against the level is Eq. 31's exponent plus that of the ratio
+        fit = _power_fit(x, m)
+        if fit is not None:
+            g = np.geomspace(min(x) / 1.3, max(x) * 1.3, 20)
+            right.plot(g, np.exp(fit[1]) * g ** fit[0], "-", color=f"C{k + 3}", lw=0.8,
+                       label=f"P_max exponent {fit[0] + exponent:+.2f} (T19 {exponent:+g})")
+    right.axhline(1.0, color="k", ls="--", lw=0.8)
+    right.set_xscale("log")
+    right.set_xlabel(f"{key.replace('_', ' ')} [{unit}]")
+    right.set_ylabel(r"$P_{max}$ / Eq. 33")
+    right.legend(fontsize=7)
 
 
 def fig6(rows, ax_set):
-    _vs_param(rows, "radius", 1e6, r"$r_0$ [$\mu$m]", -1.0, ax_set)
+    _vs_phi_by(rows, "radius", 1e6, "um", -1.0, ax_set)
 
 
 def fig7(rows, ax_set):
-    rows = [dict(r, surface_energy=r.get("surface_energy") or _material(r).surface_energy) for r in rows]
-    _vs_param(rows, "surface_energy", 1e3, r"$\gamma$ [mJ m$^{-2}$]", 1.0, ax_set)
+    _vs_phi_by(rows, "surface_energy", 1e3, "mJ/m2", 1.0, ax_set)
 
 
 def fig8(rows, ax_set):
-    rows = [dict(r, critical_rolling_displacement=r.get("critical_rolling_displacement")
-                 or _material(r).critical_rolling_displacement) for r in rows]
-    _vs_param(rows, "critical_rolling_displacement", 1e10, r"$\xi_{crit}$ [$\AA$]", 0.0, ax_set)
+    """P_max / Eq. 33 against xi_crit (T19 Fig. 8 shows the curves; Eq. 33 has no xi_crit)."""
+    ax = ax_set(1, 1, (5, 4))[0]
+    key = "critical_rolling_displacement"
+    st = seed_means(control_rows(rows, (key,)), key, value=lambda r: r[COARSE] / _eq33(r))
+    if not st:
+        return
+    x, m = _errorbar(ax, st, 1e10, label="simulation (seed mean, std)")
+    ax.axhline(1.0, color="k", ls="--", lw=0.8, label="Eq. 31 / 33: no $\\xi_{crit}$")
+    fit = _power_fit(x, m)
+    if fit is not None:
+        g = np.geomspace(min(x) / 1.3, max(x) * 1.3, 20)
+        ax.plot(g, np.exp(fit[1]) * g ** fit[0], "r-", lw=0.8, label=rf"fit $\xi^{{{fit[0]:+.2f}}}$")
+    ax.set_xscale("log")
+    ax.set_xlabel(r"$\xi_{crit}$ [$\AA$]")
+    ax.set_ylabel(r"$P_{max}$ / Eq. 33")
+    ax.legend(fontsize=7)
 
 
 def fig11(rows, ax_set):
     sil = [r for r in _ok(rows) if r.get("material") == "silicate"]
-    _vs_phi(rows, ax_set(1, 1, (5, 4))[0], sil, "silicate")
+    if sil:
+        _vs_phi(sil, ax_set(1, 1, (5, 4))[0], "silicate")
 
 
 def fig12(rows, ax_set):
+    """Ice: our P_max (r0 = 0.1 um) and Eq. 31 / 33 at Gundlach et al. (2018)'s r0 = 1.27 / 2.38 / 3.49 um,
+    with T19's C (dashed) and ours scaled by 1/r0 (solid)."""
     from .materials import material
     from .physics import tensile_strength_eq33
 
     ax = ax_set(1, 1, (5, 4))[0]
     ice = [r for r in _ok(rows) if (r.get("material") or "ice") == "ice"]
-    if ice:
-        _vs_phi(rows, ax, ice, "ice")
+    if not ice:
+        return
+    _vs_phi(ice, ax, "ice")
+    sel = control_rows(ice, ("phi_init",))
+    c = float(np.mean([r[COARSE] / _eq33(r) * 0.12 for r in sel if _phi(r) <= C_PHI_MAX]))
     g = np.geomspace(0.05, 0.6, 50)
-    for r0 in (1.27e-6, 2.38e-6, 3.49e-6):  # Gundlach et al. 2018's monomer radii
-        ax.loglog(g, tensile_strength_eq33(material("ice", radius=r0), g), ":", label=f"Eq. 33, r0 = {r0 * 1e6:.2f} um")
-    ax.legend(fontsize=7)
+    for k, r0 in enumerate((1.27e-6, 2.38e-6, 3.49e-6)):  # Gundlach et al. 2018's monomer radii
+        mat = material("ice", radius=r0)
+        ax.loglog(g, tensile_strength_eq33(mat, g), ":", color=f"C{k + 1}", label=f"Eq. 33, r0 = {r0 * 1e6:.2f} um")
+        ax.loglog(g, tensile_strength_eq33(mat, g, coefficient=c), "-", color=f"C{k + 1}", lw=0.6)
+    ax.plot([], [], "k-", lw=0.6, label=f"same with our mean C = {c:.3f}")
+    ax.legend(fontsize=6)
+
+
+C_PHI_MAX = 0.31  # the phi_init range the 67P figure takes C from
 
 
 def comet_67p_radius(c, p_range=(3.0, 200.0), phi=0.20, gamma=0.020):
@@ -189,7 +302,9 @@ def fig_67p(rows, ax_set):
     from .sweep.fits import fit_c
 
     ax = ax_set(1, 1, (5, 4))[0]
-    est = fit_c(_ok(rows), n_boot=300) if _ok(rows) else None
+    # C of the fiducial phi_init series, up to 0.3: the range where Eq. 25 holds here (docs/results.md)
+    sel = [r for r in control_rows(rows, ("phi_init",)) if _phi(r) <= C_PHI_MAX]
+    est = fit_c(sel, n_boot=300) if sel else None
     cs = {"T19 (C = 0.12)": 0.12}
     if est is not None:
         cs.update({f"ours C = {est.value:.3f}": est.value, "ours, interval low": est.lo, "ours, interval high": est.hi})
@@ -270,7 +385,25 @@ FIGURES = {"fig3": fig3, "fig4": fig4, "fig5": fig5, "fig6": fig6, "fig7": fig7,
            "fig10": fig10, "fig11": fig11, "fig12": fig12, "67p": fig_67p}
 
 
-def make_figure(name: str, source: str, out: str) -> str:
+def figure_rows(name: str, source: str, grids=None) -> list[dict]:
+    """The rows figure ``name`` draws from: a sweep directory's runs of ``grids`` (default: the figure's
+    committed grids, FIGURE_GRIDS, where the directory's manifest holds any of them; else all its runs),
+    or a ``table.json``'s rows."""
+    import os
+
+    from .sweep.collect import collect_rows, load_table, read_json
+
+    if not os.path.isdir(source):
+        if grids:
+            raise ValueError("--grid needs a sweep directory (a table.json has no manifest)")
+        return load_table(source)
+    swept = read_json(os.path.join(source, "manifest.json"), {"grids": {}})["grids"]
+    if grids is None:
+        grids = [g for g in FIGURE_GRIDS.get(name, ()) if g in swept] or None
+    return collect_rows(os.path.abspath(source), grids=grids)
+
+
+def make_figure(name: str, source: str, out: str, grids=None) -> str:
     """Draw figure ``name`` from ``source`` (sweep directory / table.json, or a run's H5MD) into ``out``."""
     if name not in FIGURES:
         raise ValueError(f"figure must be one of {sorted(FIGURES)}, got {name!r}")
@@ -285,9 +418,7 @@ def make_figure(name: str, source: str, out: str) -> str:
     if name in RUN_FIGURES:
         FIGURES[name](source, ax_set)
     else:
-        from .sweep.collect import load_table
-
-        rows = load_table(source)
+        rows = figure_rows(name, source, grids)
         if not _ok(rows):
             raise ValueError(f"{source}: no finished runs to draw {name} from (run `granular-fw sweep` first)")
         FIGURES[name](rows, ax_set)
@@ -313,4 +444,7 @@ def register(sub):
     sp.add_argument("name", help=", ".join(FIGURES))
     sp.add_argument("source", help="sweep directory / table.json (fig4-8, 11, 12, 67p) or a run's .h5 (fig3, 9, 10)")
     sp.add_argument("-o", "--out", default=None, help="PNG path (default <name>.png)")
-    sp.set_defaults(func=lambda a: print("wrote", make_figure(a.name, a.source, a.out or f"{a.name}.png")) or 0)
+    sp.add_argument("--grid", action="append", help="draw from the runs of this grid of the sweep directory "
+                    "(repeatable; default: the figure's own grid where the directory holds it, else every run)")
+    sp.set_defaults(func=lambda a: print("wrote", make_figure(a.name, a.source, a.out or f"{a.name}.png",
+                                                              a.grid)) or 0)

@@ -64,3 +64,53 @@ def test_67p_radius_of_t19():
     assert lo == pytest.approx(0.12 * 3 * math.pi * 0.02 * 0.2**1.8 / 400, rel=1e-12)
     assert lo * 1e6 == pytest.approx(3.3, rel=0.07) and hi * 1e6 == pytest.approx(220, rel=0.07)
     assert hi / lo == pytest.approx(200 / 3)
+
+
+def test_control_rows_hold_every_other_setting_fixed():
+    """A figure's points are means over seeds of one setting: the synthetic table mixes phi_init series
+    of ice and silicate and r0 / gamma / xi / N / v_b variations at phi_init = 0.1; Fig. 5 must take the
+    ice series at the fiducial values only, Fig. 6 the three radii, each at its phi_init."""
+    from granular_fw.figures import control_rows
+
+    rows = _rows()
+    fig5 = control_rows(rows, ("phi_init",))
+    assert {r["material"] for r in fig5} == {"ice"} and {r["radius"] for r in fig5} == {1e-7}
+    assert sorted({r["phi_init"] for r in fig5}) == [0.02, 0.05, 0.1, 0.2, 0.3, 0.5]
+    assert len(fig5) == 6 * 3  # no gamma, xi, N or v_b variant among them
+    fig6 = control_rows(rows, ("radius", "phi_init"))
+    assert sorted({r["radius"] for r in fig6}) == [1e-7, 0.3e-6, 0.9e-6]
+    assert {r["material"] for r in fig6} == {"ice"} and len(fig6) == 8 * 3
+    # a run naming the fiducial gamma and one leaving it at the default are the same setting
+    named = [dict(r, surface_energy=0.1) if r["phi_init"] == 0.02 else r for r in rows]
+    assert len(control_rows(named, ("phi_init",))) == 6 * 3
+    fig8 = control_rows(rows, ("critical_rolling_displacement",))
+    assert sorted({round(r["critical_rolling_displacement"] * 1e10, 6) for r in fig8}) == [2, 8, 32]
+
+
+def test_figures_read_their_own_grid_of_a_shared_sweep_directory(tmp_path):
+    """A sweep directory holds several grids: a figure takes its committed grid's runs (manifest), and
+    --grid names others; without the figure's grid it falls back to every run."""
+    from granular_fw.figures import figure_rows
+    from granular_fw.sweep.collect import atomic_write_json
+
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    rows = _rows()
+    hashes = []
+    for k, r in enumerate(rows):
+        h = f"{k:016x}"
+        settings = {key: r[key] for key in ("material", "radius", "surface_energy", "critical_rolling_displacement",
+                                              "n", "boundary_speed", "damping_coefficient", "phi_init", "seed")}
+        atomic_write_json(str(runs / f"{h}.json"), {"hash": h, "settings": settings, "results": {
+            "tensile_strength_coarse_Pa": r["tensile_strength_coarse_Pa"]}, "state_hash": "x"})
+        hashes.append(h)
+    sil = [h for h, r in zip(hashes, rows) if r["material"] == "silicate"]
+    atomic_write_json(str(tmp_path / "manifest.json"), {"grids": {"fig11_silicate": {"runs": sil},
+                                                                   "other": {"runs": hashes}}})
+    assert {r["material"] for r in figure_rows("fig11", str(tmp_path))} == {"silicate"}
+    assert len(figure_rows("fig5", str(tmp_path))) == len(rows)  # no fig5_phi there: every run
+    assert len(figure_rows("fig5", str(tmp_path), grids=["fig11_silicate"])) == len(sil)
+    with pytest.raises(ValueError, match="no grid"):
+        figure_rows("fig5", str(tmp_path), grids=["fig99"])
+    out = make_figure("fig11", str(tmp_path), str(tmp_path / "fig11.png"))
+    assert (tmp_path / "fig11.png").stat().st_size > 5000 and out.endswith(".png")
