@@ -273,3 +273,24 @@ def test_fit_where_takes_equalities_and_ranges():
         _parse_where(["material<ice"])
     with pytest.raises(ValueError, match="--where takes KEY=VALUE"):
         _parse_where(["phi_init"])
+
+
+def test_sweep_cost_counts_a_shared_compression_once():
+    """Two phi_init runs from one compressed state and one from another: the compressions are counted
+    once each, the runs' own steps are relax + stretch (not the compression steps their counter carries)."""
+    from granular_fw.sweep.collect import format_cost, sweep_cost
+
+    def row(sh, phi, relax, stretch, wall, comp_steps, comp_wall, status="ok"):
+        return {"status": status, "n": 1024, "state_hash": sh, "phi_init": phi, "relax_steps_measured": relax,
+                "stretch_steps": stretch, "wall_time_s": wall, "compress_steps": comp_steps,
+                "compress_particle_steps": comp_steps * 1024, "compress_wall_time_s": comp_wall,
+                "steps": comp_steps + relax + stretch}
+
+    rows = [row("a", 0.1, 100, 900, 10.0, 5000, 60.0), row("a", 0.2, 100, 400, 5.0, 5000, 60.0),
+            row("b", 0.1, 200, 800, 12.0, 7000, 90.0), {"status": "failed", "n": 1024}]
+    c = sweep_cost(rows)
+    assert c["runs"] == 3 and c["compressions"] == 2
+    assert c["compress_particle_steps"] == (5000 + 7000) * 1024
+    assert c["particle_steps"] == (1000 + 500 + 1000 + 5000 + 7000) * 1024
+    assert c["core_hours"] == pytest.approx((10 + 5 + 12 + 60 + 90) / 3600)
+    assert "3 runs, 2 compressions" in format_cost(c)

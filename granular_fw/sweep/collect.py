@@ -146,13 +146,39 @@ def collect_rows(out, grids=None, all_runs=False) -> list[dict]:
         if rec:
             for k, v in rec["results"].items():  # a result named like a setting (phi_init): <key>_measured
                 row[k + "_measured" if k in settings or k in ("hash", "status") else k] = v
-            row.update(_compression(out, rec.get("state_hash") or state_hash(settings), settings.get("phi_init")))
+            sh = rec.get("state_hash") or state_hash(settings)
+            row["state_hash"] = sh
+            row.update(_compression(out, sh, settings.get("phi_init")))
         else:
             row["error"] = f"{err.get('stage', '')}: {err['error']}"
         row.update({k: src.get(k) for k in ("version", "commit", "finished")})
         rows.append(row)
     rows.sort(key=lambda r: ([_sortable(r.get(k)) for k in keys], r["hash"]))
     return rows
+
+
+def sweep_cost(rows) -> dict:
+    """What the finished runs of ``rows`` cost, measured: their own relax + stretch particle-steps and wall
+    time, plus each compression they started from once (a compression serves every phi_init and v_b of
+    its state, so it is counted once however many runs share it)."""
+    ok = [r for r in rows if r.get("status", "ok") == "ok"]
+    own_ps = sum(((r.get("relax_steps_measured") or 0) + (r.get("stretch_steps") or 0)) * int(r.get("n") or 0)
+                 for r in ok)
+    comps = {}
+    for r in ok:
+        if r.get("compress_steps") is not None:
+            comps[(r.get("state_hash"), r["compress_steps"])] = (r.get("compress_particle_steps") or 0,
+                                                                 r.get("compress_wall_time_s") or 0.0)
+    comp_ps = sum(c[0] for c in comps.values())
+    wall = sum(r.get("wall_time_s") or 0.0 for r in ok) + sum(c[1] for c in comps.values())
+    return {"runs": len(ok), "compressions": len(comps), "particle_steps": own_ps + comp_ps,
+            "compress_particle_steps": comp_ps, "core_hours": wall / 3600.0}
+
+
+def format_cost(c) -> str:
+    return (f"cost (measured): {c['runs']} runs, {c['compressions']} compressions, {c['particle_steps']:.3g} "
+            f"particle-steps ({c['compress_particle_steps']:.2g} compressing), {c['core_hours']:.2f} core-hours "
+            "of wall time on the cores they ran on")
 
 
 def columns(rows) -> list[str]:

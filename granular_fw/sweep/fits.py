@@ -17,6 +17,7 @@ import math
 import attrs
 import numpy as np
 
+from .collect import format_cost, sweep_cost
 from .grid import config_keys
 
 FINE, COARSE = "tensile_strength_Pa", "tensile_strength_coarse_Pa"
@@ -207,6 +208,7 @@ def report(rows, keys=(COARSE, FINE), n_boot=1000) -> str:
     ok = [r for r in rows if r.get("status", "ok") == "ok"]
     lines.append(f"{len(rows)} runs, {len(ok)} ok, {sum(r.get('status') == 'failed' for r in rows)} failed, "
                  f"{len({r.get('seed') for r in ok})} seeds; intervals: seed bootstrap, {n_boot} resamples, 95 %")
+    lines.append(format_cost(sweep_cost(rows)))
     for key in keys:
         use = usable(rows, key)
         if not use:
