@@ -114,3 +114,44 @@ def test_figures_read_their_own_grid_of_a_shared_sweep_directory(tmp_path):
         figure_rows("fig5", str(tmp_path), grids=["fig99"])
     out = make_figure("fig11", str(tmp_path), str(tmp_path / "fig11.png"))
     assert (tmp_path / "fig11.png").stat().st_size > 5000 and out.endswith(".png")
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    from granular_fw.protocol.config import TensileConfig
+    from granular_fw.protocol.pipeline import run_tensile
+
+    out = str(tmp_path_factory.mktemp("run") / "run.h5")
+    cfg = TensileConfig(n=32, phi_init=0.25, compression_rate=3e-4, boundary_speed=2.0, seed=4, window=1000,
+                        frames=12)
+    return out, run_tensile(cfg, out=out, plots=False)
+
+
+@pytest.mark.parametrize("name", ["fig3", "fig9", "fig10"])
+def test_run_figures_draw(name, small_run, tmp_path):
+    path, _ = small_run
+    out = make_figure(name, path, str(tmp_path / f"{name}.png"))
+    assert (tmp_path / f"{name}.png").stat().st_size > 5000 and out.endswith(".png")
+
+
+def test_fig9_curves_are_the_ledger_since_the_stretch(small_run, tmp_path):
+    """Fig. 9 draws each channel's dissipation from the stretch's start: they start at 0 and their sum is
+    the total the run's ledger books over the stretch."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from granular_fw.figures import _run_curves, fig9
+
+    path, _ = small_run
+    axes = []
+    fig9(path, lambda nr, nc, size: axes.extend(plt.subplots(nr, nc, figsize=size, squeeze=False)[1].ravel()) or axes)
+    lines = {ln.get_label().split(" ")[0]: ln.get_ydata() for ln in axes[0].get_lines() if len(ln.get_ydata()) > 2}
+    _, _, _, energy, e_step, start, _ = _run_curves(path)
+    m = e_step >= start
+    booked = sum(energy["dissipated_" + ch][m][-1] - energy["dissipated_" + ch][m][0]
+                 for ch in ("normal", "sliding", "rolling", "twisting", "damping") if "dissipated_" + ch in energy)
+    assert lines["total"][0] == 0.0 and lines["total"][-1] == pytest.approx(booked, rel=1e-12)
+    assert booked > 0
+    plt.close("all")
