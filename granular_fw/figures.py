@@ -192,8 +192,23 @@ def _vs_phi(rows, ax, label="simulation", eq9=False):
     ax.legend(fontsize=7)
 
 
+PEAK = "phi_at_peak_coarse_over_phi_init"
+
+
 def fig5(rows, ax_set):
-    _vs_phi(rows, ax_set(1, 1, (5, 4))[0], eq9=True)
+    """Left: T19 Fig. 5. Right: where the peak comes, phi_peak / phi_init against phi_init (T19: about half)."""
+    left, right = ax_set(1, 2, (10, 4))
+    _vs_phi(rows, left, eq9=True)
+    sel = [r for r in control_rows(rows, ("phi_init",)) if r.get(PEAK) is not None]
+    st = seed_means(sel, "phi_init", value=lambda r: r[PEAK])
+    if st:
+        _errorbar(right, st, label="simulation (seed mean, std)")
+    right.axhline(0.5, color="k", ls="--", lw=0.8, label="T19: about half")
+    right.set_xscale("log")
+    right.set_ylim(0, 1)
+    right.set_xlabel(r"$\phi_{init}$")
+    right.set_ylabel(r"$\phi_{peak} / \phi_{init}$")
+    right.legend(fontsize=7)
 
 
 def _vs_phi_by(rows, key, unit_scale, unit, exponent, ax_set):
