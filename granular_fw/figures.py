@@ -140,10 +140,48 @@ def control_rows(rows, vary):
     return best
 
 
+def _has_curves(rows):
+    return any(isinstance(r.get("stress_curve"), dict) for r in rows)
+
+
+def _curve_panel(ax, rows, key, scale, unit):
+    """T19 Figs. 4 and 8: P_x against phi during the stretch, one curve per level of ``key``: the mean over
+    seeds of their averaging-window curves (<= 10 % phi each), on the phi range every seed covers."""
+    levels = sorted({r.get(key) for r in rows if isinstance(r.get("stress_curve"), dict)},
+                    key=lambda v: (v is None, v or 0.0))
+    for k, level in enumerate(levels):
+        curves = [r["stress_curve"] for r in rows if r.get(key) == level and isinstance(r.get("stress_curve"), dict)]
+        curves = [c for c in curves if len(c.get("filling_factor_coarse", ())) > 1]
+        if not curves:
+            continue
+        lo = max(min(c["filling_factor_coarse"]) for c in curves)
+        hi = min(max(c["filling_factor_coarse"]) for c in curves)
+        if hi <= lo:
+            continue
+        g = np.linspace(hi, lo, 40)
+        # np.interp wants increasing x: the stretch lowers phi, so each curve is reversed
+        m = np.mean([np.interp(g, c["filling_factor_coarse"][::-1], c["tensile_stress_coarse_Pa"][::-1])
+                     for c in curves], axis=0)
+        name = "default" if level is None else f"{level * scale:g} {unit}"
+        ax.plot(g, m, "-", color=f"C{k}", label=f"{name} ({len(curves)} seeds)")
+    ax.invert_xaxis()
+    ax.set_xlabel(r"$\phi$")
+    ax.set_ylabel(r"$P_x$ [Pa] (seed mean)")
+    ax.legend(fontsize=6)
+
+
 def fig4(rows, ax_set):
-    axes = ax_set(1, 3, (12, 3.8))
-    for ax, (key, _grid, label, scale) in zip(axes, FIG4_PANELS):
-        st = seed_means(control_rows(rows, (key,)), key, value=lambda r: r[COARSE] / _eq33(r))
+    """P_max / Eq. 33 against N, v_b and k_n (bottom; T19: no dependence); on top, where the runs carry
+    their P_x(phi), T19's own panels: the curves for each value."""
+    curves = _has_curves(rows)
+    axes = ax_set(2, 3, (12, 7.2)) if curves else ax_set(1, 3, (12, 3.8))
+    for col, (key, _grid, label, scale) in enumerate(FIG4_PANELS):
+        sel = control_rows(rows, (key,))
+        ax = axes[col + 3] if curves else axes[col]
+        if curves:
+            _curve_panel(axes[col], sel, key, scale, label.split(" [")[-1].rstrip("]") if "[" in label else "")
+            axes[col].set_title(label, fontsize=8)
+        st = seed_means(sel, key, value=lambda r: r[COARSE] / _eq33(r))
         if st:
             _errorbar(ax, st, scale, label="simulation (seed mean, std)")
         ax.axhline(1.0, color="k", ls="--", lw=0.8, label="Eq. 33 (C = 0.12)")
@@ -154,7 +192,8 @@ def fig4(rows, ax_set):
             ax.set_xscale("symlog", linthresh=0.01)  # k_n = 0 on the same axis as 0.01-1
             ax.set_xlim(-0.002, 2.0)
         ax.set_ylabel(r"$P_{max}$ / Eq. 33")
-    axes[0].legend(fontsize=7)
+        if col == 0:
+            ax.legend(fontsize=7)
 
 
 def _power_fit(x, m):
@@ -257,10 +296,16 @@ def fig7(rows, ax_set):
 
 
 def fig8(rows, ax_set):
-    """P_max / Eq. 33 against xi_crit (T19 Fig. 8 shows the curves; Eq. 33 has no xi_crit)."""
-    ax = ax_set(1, 1, (5, 4))[0]
+    """P_max / Eq. 33 against xi_crit (Eq. 33 has no xi_crit); left, where the runs carry their P_x(phi),
+    T19 Fig. 8's curves for each xi_crit."""
     key = "critical_rolling_displacement"
-    st = seed_means(control_rows(rows, (key,)), key, value=lambda r: r[COARSE] / _eq33(r))
+    sel = control_rows(rows, (key,))
+    if _has_curves(sel):
+        left, ax = ax_set(1, 2, (10, 4))
+        _curve_panel(left, sel, key, 1e10, "A")
+    else:
+        ax = ax_set(1, 1, (5, 4))[0]
+    st = seed_means(sel, key, value=lambda r: r[COARSE] / _eq33(r))
     if not st:
         return
     x, m = _errorbar(ax, st, 1e10, label="simulation (seed mean, std)")
@@ -455,7 +500,7 @@ def figure_rows(name: str, source: str, grids=None) -> list[dict]:
     swept = read_json(os.path.join(source, "manifest.json"), {"grids": {}})["grids"]
     if grids is None:
         grids = [g for g in FIGURE_GRIDS.get(name, ()) if g in swept] or None
-    return collect_rows(os.path.abspath(source), grids=grids)
+    return collect_rows(os.path.abspath(source), grids=grids, curves=True)
 
 
 def make_figure(name: str, source: str, out: str, grids=None) -> str:

@@ -155,3 +155,49 @@ def test_fig9_curves_are_the_ledger_since_the_stretch(small_run, tmp_path):
     assert lines["total"][0] == 0.0 and lines["total"][-1] == pytest.approx(booked, rel=1e-12)
     assert booked > 0
     plt.close("all")
+
+
+def test_a_run_carries_its_stress_curve(small_run):
+    """The results hold P_x(phi) of the stretch, both window sizes, and P_max is a point of each curve."""
+    _, res = small_run
+    c = res["stress_curve"]
+    assert len(c["filling_factor"]) == len(c["tensile_stress_Pa"]) >= len(c["tensile_stress_coarse_Pa"]) > 1
+    assert res["tensile_strength_Pa"] in c["tensile_stress_Pa"]
+    assert res["tensile_strength_coarse_Pa"] in c["tensile_stress_coarse_Pa"]
+    assert np.all(np.diff(c["filling_factor"]) < 0)  # the stretch lowers phi window by window
+
+
+def _with_curves(rows):
+    """Each synthetic run gets a P_x(phi) curve peaking at its P_max at 0.5 phi_init."""
+    out = []
+    for r in rows:
+        phi = np.linspace(r["phi_init"], 0.3 * r["phi_init"], 12)
+        px = r["tensile_strength_coarse_Pa"] * np.exp(-((phi / r["phi_init"] - 0.5) / 0.2) ** 2)
+        out.append(dict(r, stress_curve={"filling_factor_coarse": phi.tolist(), "tensile_stress_coarse_Pa": px.tolist()}))
+    return out
+
+
+@pytest.mark.parametrize("name", ["fig4", "fig8"])
+def test_curve_figures_draw_t19s_panels(name, tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from granular_fw.figures import FIGURES
+
+    figs = []
+
+    def ax_set(nr, nc, size):
+        fig, axes = plt.subplots(nr, nc, figsize=size, squeeze=False)
+        figs.append(fig)
+        return list(axes.ravel())
+
+    FIGURES[name](_with_curves(_rows()), ax_set)
+    axes = figs[0].axes
+    assert len(axes) == (6 if name == "fig4" else 2)
+    curve_ax = axes[0]
+    # the mean of 3 seeds' curves, each peaking at its P_max at 0.5 phi_init
+    peak = max(max(ln.get_ydata()) for ln in curve_ax.get_lines())
+    assert 0.5 * 8e3 < peak < 1.5 * 1.2e4
+    plt.close("all")

@@ -103,4 +103,9 @@ def results(cfg, sim, stages, context, wall) -> dict:
         "contacts_end": int(len(sim.contacts())),
         "effects": ", ".join(sorted(sim.effects)),
         "contact_model": cfg.contact_model,
+        # the stretch's P_x(phi), its stress windows and the <= 10 % phi averaging windows (T19 Figs. 3, 4, 8)
+        "stress_curve": {"filling_factor": r["filling_factor"][full].tolist(),
+                         "tensile_stress_Pa": r["tensile_stress"][full].tolist(),
+                         "filling_factor_coarse": np.asarray(phic).tolist(),
+                         "tensile_stress_coarse_Pa": np.asarray(pc).tolist()},
     }

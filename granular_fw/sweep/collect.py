@@ -129,8 +129,10 @@ def _sortable(v):
     return (2, 0.0, str(v))
 
 
-def collect_rows(out, grids=None, all_runs=False) -> list[dict]:
-    """Rows of settings, seed, results, provenance and status (ok, failed or pending), sorted by settings."""
+def collect_rows(out, grids=None, all_runs=False, curves=False) -> list[dict]:
+    """Rows of settings, seed, results, provenance and status (ok, failed or pending), sorted by settings.
+    The table holds scalars only; ``curves`` adds each run's ``stress_curve`` (P_x against phi) where its
+    result file has one (runs of a version before it have none)."""
     keys = [k for k in config_keys() if k not in ("threads", "initial_state", "frames", "seed")] + ["seed"]
     rows = []
     for h in _hashes(out, grids, all_runs):
@@ -145,6 +147,10 @@ def collect_rows(out, grids=None, all_runs=False) -> list[dict]:
         row.update({k: v for k, v in settings.items() if k not in row})
         if rec:
             for k, v in rec["results"].items():  # a result named like a setting (phi_init): <key>_measured
+                if isinstance(v, (dict, list)):
+                    if curves and k == "stress_curve":
+                        row[k] = v
+                    continue
                 row[k + "_measured" if k in settings or k in ("hash", "status") else k] = v
             sh = rec.get("state_hash") or state_hash(settings)
             row["state_hash"] = sh

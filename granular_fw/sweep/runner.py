@@ -137,6 +137,8 @@ def stretch_task(out, h, sh, settings, state_file, checkpoint_every, h5md, meta)
         if "interrupted_at_step" in res:
             raise RuntimeError(f"run_tensile stopped early at step {res['interrupted_at_step']}")
         results = {k: _clean(v) for k, v in res.items() if v is None or isinstance(v, (bool, int, float, str))}
+        if isinstance(res.get("stress_curve"), dict):  # P_x(phi) of the stretch, for the curve figures
+            results["stress_curve"] = {k: [_clean(x) for x in v] for k, v in res["stress_curve"].items()}
         if h5md:
             os.makedirs(os.path.join(out, "h5md"), exist_ok=True)
             os.replace(work, os.path.join(out, "h5md", h + ".h5"))
