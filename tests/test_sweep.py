@@ -1,5 +1,6 @@
 """Issue 9: grid expansion and hashing, resumable sweeps (kill -9), the dask executor, bootstrap fits."""
 
+import glob
 import io
 import json
 import math
@@ -294,3 +295,29 @@ def test_sweep_cost_counts_a_shared_compression_once():
     assert c["particle_steps"] == (1000 + 500 + 1000 + 5000 + 7000) * 1024
     assert c["core_hours"] == pytest.approx((10 + 5 + 12 + 60 + 90) / 3600)
     assert "3 runs, 2 compressions" in format_cost(c)
+
+
+@pytest.mark.slow
+def test_rerun_recomputes_from_the_states_and_reports_reproduction(tiny, tmp_path):
+    """--rerun: every finished run runs again from its compressed state (no compression), the replaced
+    results are kept in runs/superseded/, the same code reproduces each one exactly, and an interrupted
+    rerun resumes with the same command instead of starting over."""
+    import shutil
+
+    grid, ref, _ = tiny
+    out = tmp_path / "rerun"
+    shutil.copytree(os.path.join(os.path.dirname(grid), "pool"), out)
+    compressions = {p: os.path.getmtime(p) for p in glob.glob(str(out / "states" / "*" / "done.json"))}
+    res = run_sweep(load_grid(grid), out, workers=2, retry_failed=False, rerun=True, stream=io.StringIO())
+    assert res["done"] == 12 and len(res["rerun"]["same"]) == 12 and not res["rerun"]["differ"], res["rerun"]
+    assert len(os.listdir(out / "runs" / "superseded")) == 12
+    assert {p: os.path.getmtime(p) for p in compressions} == compressions  # the states were reused
+    assert _table(out) == ref
+    # interrupted: two results of the rerun are missing; the same command runs just those two
+    gone = res["rerun"]["same"][:2]
+    for h in gone:
+        os.remove(out / "runs" / f"{h}.json")
+    log = io.StringIO()
+    res2 = run_sweep(load_grid(grid), out, workers=2, retry_failed=False, rerun=True, stream=log)
+    assert len(res2["rerun"]["same"]) == 12 and "2 to run" in log.getvalue()
+    assert _table(out) == ref

@@ -31,7 +31,7 @@ def _cmd_sweep(args):
         return 0
     try:
         res = run_sweep(grids, out, workers=workers, dask=args.dask, h5md=args.h5md,
-                        checkpoint_every=args.checkpoint_every, retry_failed=not args.skip_failed,
+                        checkpoint_every=args.checkpoint_every, retry_failed=not args.skip_failed, rerun=args.rerun,
                         every=args.progress_every)
     except RuntimeError as exc:
         print(f"granular-fw sweep: error: {exc}", file=sys.stderr)
@@ -119,6 +119,9 @@ def register(sub):
                     "same grid and --out runs the rest)")
     sp.add_argument("--checkpoint-every", type=int, help="checkpoint interval [steps] (default 100000)")
     sp.add_argument("--skip-failed", action="store_true", help="do not retry runs that failed before")
+    sp.add_argument("--rerun", action="store_true", help="run the grid's finished runs again too, from their "
+                    "compressed states (e.g. after an upgrade): the replaced results go to DIR/runs/superseded/ "
+                    "and the sweep reports which were reproduced exactly; the same command resumes an interrupted rerun")
     sp.add_argument("--dry-run", action="store_true", help="print the runs left and their estimated cost")
     sp.add_argument("--no-collect", action="store_true", help="do not write DIR/table.csv at the end")
     sp.add_argument("--progress-every", type=float, default=30.0, help="seconds between progress lines (no TTY)")

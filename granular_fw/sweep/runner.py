@@ -21,8 +21,8 @@ import time
 import traceback
 import warnings
 
-from .collect import (_clean, _now, atomic_write_json, code_commit, error_path, package_version, read_json, ready_states,
-                      result_path, states_done_path)
+from .collect import (VOLATILE, _clean, _now, atomic_write_json, code_commit, error_path, package_version, read_json,
+                      ready_states, result_path, states_done_path)
 from .grid import NS_PER_PARTICLE_STEP as NS_PER_STEP
 from .grid import estimate_compress_steps, estimate_stretch_steps, run_hash, state_hash, state_settings
 
@@ -311,10 +311,51 @@ def union(grids):
     return Grid(name="+".join(g.name for g in grids), runs=runs, options=opts, source="")
 
 
+SUPERSEDED = "superseded"  # out/runs/superseded/: the results a --rerun replaced
+
+
+def _supersede(out, hashes) -> list:
+    """Move the finished results of ``hashes`` to runs/superseded/ so that they run again from their
+    compressed states. A run whose superseded copy already exists keeps its current result: that is a
+    rerun interrupted earlier, and running the same command again resumes it instead of starting over."""
+    sdir = os.path.join(out, "runs", SUPERSEDED)
+    os.makedirs(sdir, exist_ok=True)
+    moved = []
+    for h in hashes:
+        src, dst = result_path(out, h), os.path.join(sdir, h + ".json")
+        if os.path.exists(src) and not os.path.exists(dst):
+            os.replace(src, dst)
+            moved.append(h)
+    return moved
+
+
+def compare_superseded(out, hashes) -> dict:
+    """{"same": [...], "differ": {hash: [result keys that differ]}, "pending": [...]} between each rerun's
+    result and the one it superseded (timings, provenance and the stress curve left out)."""
+    rep = {"same": [], "differ": {}, "pending": []}
+    for h in hashes:
+        old = read_json(os.path.join(out, "runs", SUPERSEDED, h + ".json"))
+        new = read_json(result_path(out, h))
+        if old is None:
+            continue
+        if new is None:
+            rep["pending"].append(h)
+            continue
+        a, b = old.get("results", {}), new.get("results", {})
+        keys = sorted(k for k in set(a) | set(b) if k not in VOLATILE and k != "stress_curve")
+        diff = [k for k in keys if a.get(k) != b.get(k)]
+        if diff:
+            rep["differ"][h] = diff
+        else:
+            rep["same"].append(h)
+    return rep
+
+
 def run_sweep(grids, out, workers=None, dask=None, h5md=False, checkpoint_every=None, retry_failed=True,
-              stream=None, every=30.0) -> dict:
+              stream=None, every=30.0, rerun=False) -> dict:
     """Run every run of ``grids`` (a Grid or a list) not yet in ``out/runs``; returns counts. See the
-    module docstring."""
+    module docstring. ``rerun``: run the finished ones again too, from their compressed states (e.g. after
+    an upgrade), keeping the replaced results in runs/superseded/ and reporting which were reproduced."""
     stream = sys.stderr if stream is None else stream
     out = os.path.abspath(out)
     workers = int(workers or os.cpu_count() or 1)
@@ -334,6 +375,11 @@ def run_sweep(grids, out, workers=None, dask=None, h5md=False, checkpoint_every=
         for g in parts:
             man["grids"][g.name] = {"runs": [run_hash(s) for s in g.runs], "source": g.source, "updated": _now()}
         atomic_write_json(os.path.join(out, "manifest.json"), man)
+        rerun_hashes = []
+        if rerun:
+            _supersede(out, [run_hash(s) for s in grid.runs])
+            sdir = os.path.join(out, "runs", SUPERSEDED)
+            rerun_hashes = [h for h in (run_hash(s) for s in grid.runs) if os.path.exists(os.path.join(sdir, h + ".json"))]
         est = estimate(grid, out, workers)
         runs, done0, failed0, groups, need = plan(grid, out)
         comp_cost, stretch_cost = est["_costs"]
@@ -431,5 +477,13 @@ def run_sweep(grids, out, workers=None, dask=None, h5md=False, checkpoint_every=
                 prog.close()
                 if pool:
                     pool[0][2]()
-    return {"grid": grid.name, "out": out, "runs": len(runs), "done": n_done, "failed": n_failed,
-            "skipped_failed": len(failed0 - todo), "wall_s": time.time() - t0}
+    res = {"grid": grid.name, "out": out, "runs": len(runs), "done": n_done, "failed": n_failed,
+           "skipped_failed": len(failed0 - todo), "wall_s": time.time() - t0}
+    if rerun:
+        rep = compare_superseded(out, rerun_hashes)
+        res["rerun"] = rep
+        print(f"rerun: {len(rep['same'])} of {len(rerun_hashes)} runs reproduced their earlier results "
+                  f"exactly, {len(rep['differ'])} differ ({', '.join(f'{h}: {k[:3]}' for h, k in list(rep['differ'].items())[:5])}), "
+                  f"{len(rep['pending'])} not run yet; the earlier results are in {os.path.join(out, 'runs', SUPERSEDED)}",
+              file=stream, flush=True)
+    return res
