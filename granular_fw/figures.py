@@ -86,10 +86,9 @@ def _errorbar(ax, stats, scale=1.0, **kw):
     return x, m
 
 
-# the settings each figure varies; every other setting is held at one control value (control_rows)
-FIGURE_KEYS = {"fig5": ("phi_init",), "fig6": ("radius", "phi_init"), "fig7": ("surface_energy", "phi_init"),
-               "fig8": ("critical_rolling_displacement",), "fig11": ("phi_init",), "fig12": ("phi_init",),
-               "67p": ("phi_init",)}
+# Eq. 25 is fitted, and C taken for Fig. 12 and 67P, up to phi_init = 0.3: at 0.5 the stretch starts
+# prestressed and its averaged peak falls to ~0.3 x Eq. 33 (docs/results.md, Fig. 5)
+C_PHI_MAX = 0.31
 # fig4's panels: the setting of each and the committed grid that varies it
 FIG4_PANELS = (("n", "fig4_n", "N", 1.0), ("boundary_speed", "fig4_vb", "v_b [cm/s]", 100.0),
                ("damping_coefficient", "fig4_kn", "k_n", 1.0))
@@ -346,9 +345,6 @@ def fig12(rows, ax_set):
         ax.loglog(g, tensile_strength_eq33(mat, g, coefficient=c), "-", color=f"C{k + 1}", lw=0.6)
     ax.plot([], [], "k-", lw=0.6, label=f"same with our mean C = {c:.3f}")
     ax.legend(fontsize=6)
-
-
-C_PHI_MAX = 0.31  # the phi_init range the 67P figure takes C from
 
 
 def comet_67p_radius(c, p_range=(3.0, 200.0), phi=0.20, gamma=0.020):
