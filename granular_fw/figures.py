@@ -535,12 +535,51 @@ def make_figure(name: str, source: str, out: str, grids=None) -> str:
     return out
 
 
+# the file names `granular-fw figure all` writes (docs/img/ holds these)
+FILE_NAMES = {"fig3": "fig3_px_phi", "fig4": "fig4_numerical", "fig5": "fig5_phi", "fig6": "fig6_r0",
+              "fig7": "fig7_gamma", "fig8": "fig8_xi", "fig9": "fig9_dissipation", "fig10": "fig10_neighbours",
+              "fig11": "fig11_silicate", "fig12": "fig12_ice", "67p": "67p_radius"}
+
+
+def make_all(sweep_dir: str, out_dir: str, run: str | None = None, stream=None) -> dict:
+    """Every figure the sources allow: the sweep figures from ``sweep_dir``, Figs. 3, 9, 10 from the run
+    H5MD ``run``. A figure with no runs to draw is skipped and said so, not an error.
+    Returns {name: path or the reason it was skipped}."""
+    import os
+    import sys
+
+    stream = sys.stdout if stream is None else stream
+    os.makedirs(out_dir, exist_ok=True)
+    done = {}
+    for name in FIGURES:
+        source = run if name in RUN_FIGURES else sweep_dir
+        if source is None:
+            done[name] = "skipped: no run given (--run RUN.h5md)"
+        else:
+            try:
+                done[name] = make_figure(name, source, os.path.join(out_dir, FILE_NAMES[name] + ".png"))
+            except ValueError as exc:
+                done[name] = f"skipped: {exc}"
+        print(f"{name}: {done[name]}", file=stream)
+    return done
+
+
+def _figure_cli(a):
+    if a.name == "all":
+        make_all(a.source, a.out or "figures", a.run)
+        return 0
+    if a.run:
+        raise ValueError("--run goes with `figure all`; for one figure give the run as SOURCE")
+    print("wrote", make_figure(a.name, a.source, a.out or f"{a.name}.png", a.grid))
+    return 0
+
+
 def register(sub):
-    sp = sub.add_parser("figure", help="draw a T19 figure from a sweep directory or a tensile run")
-    sp.add_argument("name", help=", ".join(FIGURES))
+    sp = sub.add_parser("figure", help="draw a T19 figure (or all of them) from a sweep directory or a tensile run")
+    sp.add_argument("name", help=", ".join(FIGURES) + ", or all (every figure into the folder -o)")
     sp.add_argument("source", help="sweep directory / table.json (fig4-8, 11, 12, 67p) or a run's .h5 (fig3, 9, 10)")
-    sp.add_argument("-o", "--out", default=None, help="PNG path (default <name>.png)")
+    sp.add_argument("-o", "--out", default=None, help="PNG path (default <name>.png); with all: a folder (default figures/)")
     sp.add_argument("--grid", action="append", help="draw from the runs of this grid of the sweep directory "
                     "(repeatable; default: the figure's own grid where the directory holds it, else every run)")
-    sp.set_defaults(func=lambda a: print("wrote", make_figure(a.name, a.source, a.out or f"{a.name}.png",
-                                                              a.grid)) or 0)
+    sp.add_argument("--run", default=None, help="with all: the tensile run's H5MD for Figs. 3, 9, 10")
+    sp.set_defaults(func=_figure_cli)

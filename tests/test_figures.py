@@ -1,5 +1,6 @@
 """Issue 9: `granular-fw figure` draws T19's figures from a sweep table, and the 67P radius of T19 4.3."""
 
+import io
 import json
 import math
 
@@ -201,3 +202,17 @@ def test_curve_figures_draw_t19s_panels(name, tmp_path):
     peak = max(max(ln.get_ydata()) for ln in curve_ax.get_lines())
     assert 0.5 * 8e3 < peak < 1.5 * 1.2e4
     plt.close("all")
+
+
+def test_figure_all_draws_what_its_sources_allow(small_run, tmp_path):
+    """`granular-fw figure all DIR --run RUN -o FOLDER`: every sweep figure from the table, the run
+    figures from the run; a figure with nothing to draw is skipped with its reason, not fatal."""
+    from granular_fw.figures import FILE_NAMES, make_all
+
+    (tmp_path / "table.json").write_text(json.dumps(_rows()))
+    path, _ = small_run
+    done = make_all(str(tmp_path / "table.json"), str(tmp_path / "img"), run=path, stream=io.StringIO())
+    assert set(done) == set(FIGURES) == set(FILE_NAMES)
+    assert all(v.endswith(".png") for v in done.values()), done
+    no_run = make_all(str(tmp_path / "table.json"), str(tmp_path / "img2"), stream=io.StringIO())
+    assert no_run["fig9"].startswith("skipped") and no_run["fig5"].endswith(".png")
