@@ -89,3 +89,44 @@ def test_predicted_steps_left_match_the_run():
     assert stage.steps_left(sim) == 0.0
     text, frac = stage.progress(sim)
     assert frac == 1.0 and text.startswith("compress:")
+
+
+def test_kinetic_ratio_is_kinetic_energy_per_monomer_over_the_breaking_energy():
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(3)
+    v, w = rng.normal(size=(5, 3)), rng.normal(size=(5, 3))
+    model = SimpleNamespace(mass=2.0, moment_of_inertia=0.5, contact_breaking_energy=lambda: 4.0)
+    sim = SimpleNamespace(model=model, v=v, w=w, n=5)
+    ke = 0.5 * 2.0 * (v**2).sum() + 0.5 * 0.5 * (w**2).sum()
+    assert Compress(targets=(0.1,))._kinetic_ratio(sim) == pytest.approx(ke / 5 / 4.0, rel=1e-14)
+    model.contact_breaking_energy = lambda: None  # a law without one: not measured
+    assert Compress(targets=(0.1,))._kinetic_ratio(sim) is None
+
+
+def test_ice_compression_is_static_by_the_kinetic_bound(capped):
+    """The default ice compression keeps the kinetic energy per monomer of the spanning network far below
+    a contact's breaking energy (measured 0.02-0.04 at N = 1024) and says nothing."""
+    assert Compress.STATIC_KINETIC_RATIO == 1.0
+    sim, stage, caught = capped
+    assert sim.model.contact_breaking_energy() == pytest.approx(1.5425853 * sim.model.constants.critical_force
+                                                                * sim.model.constants.delta_c, rel=1e-12)
+    assert 0 < stage.max_kinetic_ratio_spanning < Compress.STATIC_KINETIC_RATIO
+    assert not any("kinetic energy" in str(w.message) for w in caught)
+
+
+def test_silicate_compression_is_not_static_and_says_so():
+    """Silicate (r0 = 0.6 um) under the same caps: c_s,eff's energy scale E_roll is 183 F_c delta_c, so the
+    admitted kinetic energy breaks contacts (docs/results.md, Fig. 11); the stage records it and warns."""
+    cfg = TensileConfig(n=256, phi_init=0.2, seed=2, window=1000, material="silicate", radius=0.6e-6)
+    sim = build_simulation(cfg, [])
+    stage = Compress(targets=(cfg.phi_init,), rate=cfg.compression_rate, max_speed_ratio=cfg.max_speed_ratio,
+                     spanning_speed_ratio=cfg.spanning_speed_ratio)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        run_stages(sim, [stage], {})
+    assert stage.max_kinetic_ratio_spanning > Compress.STATIC_KINETIC_RATIO
+    assert any("kinetic energy per monomer" in str(w.message) for w in caught)
+    other = Compress(targets=stage.targets)
+    other.load_state_dict(stage.state_dict())
+    assert other.max_kinetic_ratio_spanning == stage.max_kinetic_ratio_spanning

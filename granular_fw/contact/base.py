@@ -101,6 +101,12 @@ class ContactModel(abc.ABC):
         raise NotImplementedError(f"{type(self).__name__} gives no network_sound_speed(phi): the tensile "
                                   "protocol needs it for v_b, the compression cap and the relax length")
 
+    def contact_breaking_energy(self) -> float | None:
+        """The work to pull one contact apart from equilibrium [J] (JKR-DT: 1.54 F_c delta_c, W07), or None.
+        The compression calls itself not static when the kinetic energy per monomer of a spanning
+        network exceeds it (``Compress.STATIC_KINETIC_RATIO``): such a network breaks its own contacts."""
+        return None
+
     def tensile_strength_prediction(self, phi) -> float | None:
         """A closed-form tensile strength [Pa] at ``phi`` to compare P_max with (JKR-DT: T19 Eq. 33), or
         None where the law has none."""

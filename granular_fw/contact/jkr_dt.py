@@ -87,6 +87,11 @@ class JKRDominikTielens(ComposedContactModel):
         a network whose softest restructuring mode is rolling; 21.77 phi m/s for ice."""
         return float(sound_speed_eq10(self.material, phi))
 
+    def contact_breaking_energy(self):
+        """E_break = 1.54 F_c delta_c (W07 Eq. 18 with the JKR hysteresis; 6.1e-17 J for ice, 1.2e-17 J for
+        silicate at r0 = 0.6 um)."""
+        return self.constants.breaking_energy
+
     def tensile_strength_prediction(self, phi):
         """P_max = 0.12 F_c / r0^2 phi^1.8 (T19 Eq. 33); 8.96e3 Pa for ice at phi = 0.1."""
         return tensile_strength_eq33(self.material, phi)

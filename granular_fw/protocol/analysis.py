@@ -95,6 +95,8 @@ def results(cfg, sim, stages, context, wall) -> dict:
         "compression_spanning_speed_cap": cfg.spanning_speed_ratio,
         "compression_spanning_phi": float(comp.spanning_phi) if comp is not None and comp.spanning_phi > 0 else None,
         "compression_max_face_over_sound_speed_spanning": float(comp.max_face_ratio_spanning) if comp is not None else math.nan,
+        # kinetic energy per monomer over the contact breaking energy (static: <= Compress.STATIC_KINETIC_RATIO)
+        "compression_max_kinetic_over_breaking_spanning": float(comp.max_kinetic_ratio_spanning) if comp is not None else math.nan,
         "relax_steps": int(relax.steps) if relax is not None else 0,
         "steps": int(sim.step),
         "stretch_steps": int(sim.step - context["stage_steps"][idx]),

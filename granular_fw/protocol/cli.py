@@ -55,6 +55,17 @@ def _optional_float(text, flag):
         raise ValueError(f"{flag} takes a number or 'none', got {text!r}") from None
 
 
+def _kinetic_text(res) -> str:
+    """The compression's kinetic energy per monomer over the contact breaking energy, where measured."""
+    k = res.get("compression_max_kinetic_over_breaking_spanning")
+    if k is None or not k == k or k <= 0:  # no compression in this run, or a law without a breaking energy
+        return ""
+    from .stages import Compress
+
+    flag = "" if k <= Compress.STATIC_KINETIC_RATIO else " NOT STATIC"
+    return f", kinetic energy per monomer <= {k:.2g} E_break{flag}"
+
+
 def _spanning_text(res):
     """', then <= 0.3 (cap 0.3) once spanning at phi = ...' for the headline, or ''."""
     cap, phi = res.get("compression_spanning_speed_cap"), res.get("compression_spanning_phi")
@@ -177,7 +188,7 @@ def _cmd_tensile(args):
     qs = "quasi-static" if res["quasi_static"] else "NOT QUASI-STATIC (quasi_static: false)"
     print(f"[{qs}] v_b = {res['boundary_speed_m_s']:.4g} m/s = {res['boundary_speed_over_sound_speed']:.3g} c_s,eff; "
           f"compression face <= {res['compression_max_face_over_sound_speed']:.3g} c_s,eff (cap "
-          f"{res['compression_speed_cap']:g}{_spanning_text(res)}); {res['window_steps']}-step windows; "
+          f"{res['compression_speed_cap']:g}{_spanning_text(res)}){_kinetic_text(res)}; {res['window_steps']}-step windows; "
           f"relax {res['relax_steps']} steps; "
           f"stopped: {res['stop_reason']}")
     print(f"tensile strength P_max = {res['tensile_strength_coarse_Pa']:.4g} Pa at "

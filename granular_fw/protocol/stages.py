@@ -60,6 +60,9 @@ class Compress(Protocol):
     spanning_phi: float = 0.0
     #: the largest face speed over c_s,eff(phi) at an update where the network spans the box
     max_face_ratio_spanning: float = 0.0
+    #: the largest kinetic energy per monomer over the law's contact breaking energy at an update where
+    #: the network spans the box (0: not measured; the law gives no breaking energy)
+    max_kinetic_ratio_spanning: float = 0.0
 
     @targets.validator
     def _t(self, attribute, value):
@@ -125,9 +128,38 @@ class Compress(Protocol):
             raise ValueError(f"the box is already at phi = {sim.filling_factor():.4g} >= target {self.targets[-1]}")
         self.update(sim, context)
 
+    #: kinetic energy per monomer, over the contact breaking energy, above which a spanning network is
+    #: not compressed statically: a monomer then carries the energy to break a contact (N = 1024 at the
+    #: defaults: ice 0.02-0.04, ~0.15 at xi_crit = 32 A without losing contacts; silicate 0.5 at phi = 0.1,
+    #: 1.7 at 0.2, 9 at 0.4, where its states lose a third of their contacts; docs/results.md "Fig. 11")
+    STATIC_KINETIC_RATIO: ClassVar[float] = 1.0
+
+    def _kinetic_ratio(self, sim):
+        """Kinetic energy per monomer (translation and rotation) over the law's contact breaking energy,
+        or None where the law gives none."""
+        e_break = sim.model.contact_breaking_energy()
+        if not e_break:
+            return None
+        m = sim.model
+        ke = 0.5 * m.mass * float(np.einsum("ij,ij->", sim.v, sim.v)) \
+            + 0.5 * m.moment_of_inertia * float(np.einsum("ij,ij->", sim.w, sim.w))
+        return ke / sim.n / e_break
+
     def update(self, sim, context):
-        if self.spanning_speed_ratio is not None:
-            self._check_spanning(sim)
+        spans = self._check_spanning(sim) if (self.spanning_speed_ratio is not None
+                                              or sim.step % (10 * self.grid) == 0) else self.spanning_phi > 0
+        if spans:
+            k = self._kinetic_ratio(sim)
+            if k is not None:
+                self.max_kinetic_ratio_spanning = max(self.max_kinetic_ratio_spanning, k)
+                if k > self.STATIC_KINETIC_RATIO and not context.get("_warned_kinetic"):
+                    context["_warned_kinetic"] = True
+                    warnings.warn(
+                        f"compression: the kinetic energy per monomer is {k:.2g} x the contact breaking energy at "
+                        f"phi = {sim.filling_factor():.3g} with a spanning network (above "
+                        f"{self.STATIC_KINETIC_RATIO:g}): the compression is not static and breaks contacts "
+                        f"(lower the rate C_v and the caps max_speed_ratio / spanning_speed_ratio)",
+                        PhysicsWarning, stacklevel=2)
         r = -self._strain_rate(sim)
         _set_rates(sim, strain=(r, r, r))
         cs = float(sim.model.network_sound_speed(sim.filling_factor()))
@@ -190,7 +222,8 @@ class Compress(Protocol):
     def state_dict(self):
         return {"reached": list(self.reached), "start_step": self.start_step, "max_face_ratio": self.max_face_ratio,
                 "phi_start": self._phi_start, "spanning_phi": self.spanning_phi,
-                "max_face_ratio_spanning": self.max_face_ratio_spanning}
+                "max_face_ratio_spanning": self.max_face_ratio_spanning,
+                "max_kinetic_ratio_spanning": self.max_kinetic_ratio_spanning}
 
     def load_state_dict(self, state):
         self.reached = list(state.get("reached", []))
@@ -199,6 +232,7 @@ class Compress(Protocol):
         self._phi_start = float(state.get("phi_start", 0.0))
         self.spanning_phi = float(state.get("spanning_phi", 0.0))
         self.max_face_ratio_spanning = float(state.get("max_face_ratio_spanning", 0.0))
+        self.max_kinetic_ratio_spanning = float(state.get("max_kinetic_ratio_spanning", 0.0))
 
 
 @attrs.define
