@@ -16,8 +16,9 @@ from granular_fw.protocol.tensile import TensileConfig
 CFG = dict(n=256, phi_init=0.12, seed=2, window=1000)
 
 
-def _compress(spanning):
-    cfg = TensileConfig(**CFG, spanning_speed_ratio=spanning)
+def _compress(spanning=0.3, **over):
+    """Compress a scene of CFG (with ``over``) to its phi_init: (sim, stage, PhysicsWarnings raised)."""
+    cfg = TensileConfig(**{**CFG, **over}, spanning_speed_ratio=spanning)
     sim = build_simulation(cfg, [])
     stage = Compress(targets=(cfg.phi_init,), rate=cfg.compression_rate, max_speed_ratio=cfg.max_speed_ratio,
                      spanning_speed_ratio=cfg.spanning_speed_ratio)
@@ -118,13 +119,7 @@ def test_ice_compression_is_static_by_the_kinetic_bound(capped):
 def test_silicate_compression_is_not_static_and_says_so():
     """Silicate (r0 = 0.6 um) under the same caps: c_s,eff's energy scale E_roll is 183 F_c delta_c, so the
     admitted kinetic energy breaks contacts (docs/results.md, Fig. 11); the stage records it and warns."""
-    cfg = TensileConfig(n=256, phi_init=0.2, seed=2, window=1000, material="silicate", radius=0.6e-6)
-    sim = build_simulation(cfg, [])
-    stage = Compress(targets=(cfg.phi_init,), rate=cfg.compression_rate, max_speed_ratio=cfg.max_speed_ratio,
-                     spanning_speed_ratio=cfg.spanning_speed_ratio)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        run_stages(sim, [stage], {})
+    sim, stage, caught = _compress(phi_init=0.2, material="silicate", radius=0.6e-6)
     assert stage.max_kinetic_ratio_spanning > Compress.STATIC_KINETIC_RATIO
     assert any("kinetic energy per monomer" in str(w.message) for w in caught)
     other = Compress(targets=stage.targets)
