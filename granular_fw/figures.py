@@ -26,7 +26,6 @@ from collections import defaultdict
 import numpy as np
 
 COARSE = "tensile_strength_coarse_Pa"
-SWEEP_FIGURES = ("fig4", "fig5", "fig6", "fig7", "fig8", "fig11", "fig12", "67p")
 RUN_FIGURES = ("fig3", "fig9", "fig10")
 
 
@@ -102,11 +101,10 @@ _NOT_SETTINGS = ("seed", "threads", "initial_state", "frames")
 def _canonical(row):
     """The row with the material's values filled in where it left gamma, xi_crit or v_b at the default, so
     that a run naming the fiducial value and one leaving it out are the same setting."""
-    m = _material(row)
-    out = dict(row, radius=float(row["radius"]),
-               surface_energy=float(row.get("surface_energy") or m.surface_energy),
-               critical_rolling_displacement=float(row.get("critical_rolling_displacement")
-                                                   or m.critical_rolling_displacement))
+    from .sweep.fits import effective
+
+    out = dict(row, radius=float(row["radius"]), surface_energy=effective(row, "surface_energy"),
+               critical_rolling_displacement=effective(row, "critical_rolling_displacement"))
     if out.get("boundary_speed") is None and out.get("boundary_speed_m_s") is not None:
         out["boundary_speed"] = float(out["boundary_speed_m_s"])  # "auto": the resolved 0.2 c_s,eff
     return out

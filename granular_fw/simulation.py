@@ -288,14 +288,18 @@ class Simulation:
         pairs = np.asarray(pairs)
         return self.boundary.minimum_image(self.box, self.x[pairs[:, 0]] - self.x[pairs[:, 1]])
 
+    def kinetic_energies(self) -> dict:
+        """{"kinetic_translational": (m/2) sum v^2, "kinetic_rotational": (I/2) sum omega^2} [J]: the
+        ledger's kinetic channels alone, without its pass over the contacts."""
+        m = self.model
+        return {"kinetic_translational": 0.5 * m.mass * float(np.sum(self.v * self.v)),
+                "kinetic_rotational": 0.5 * m.moment_of_inertia * float(np.sum(self.w * self.w))}
+
     def energies(self) -> dict:
         """The energy ledger [J]. ``total`` = kinetic + stored + dissipated - boundary work is conserved."""
         self.prime()
         m = self.model
-        out = {
-            "kinetic_translational": 0.5 * m.mass * float(np.sum(self.v * self.v)),
-            "kinetic_rotational": 0.5 * m.moment_of_inertia * float(np.sum(self.w * self.w)),
-        }
+        out = self.kinetic_energies()
         stored = _energy_pass(m, self.effects, self.parallel)(self._params, self.x, self.box, self.pi, self.pj, self.touching, self.hist)
         for c, name in enumerate(m.stored_channels):
             out["stored_" + name] = float(stored[c])

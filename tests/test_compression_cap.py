@@ -92,17 +92,27 @@ def test_predicted_steps_left_match_the_run():
     assert frac == 1.0 and text.startswith("compress:")
 
 
-def test_kinetic_ratio_is_kinetic_energy_per_monomer_over_the_breaking_energy():
+def test_kinetic_ratio_is_kinetic_energy_per_monomer_over_the_breaking_energy(capped):
+    """(m/2 sum v^2 + I/2 sum omega^2) / N / E_break, by hand on the compressed scene; the same kinetic
+    channels as the full ledger; a law without a breaking energy is not measured."""
     from types import SimpleNamespace
 
-    rng = np.random.default_rng(3)
-    v, w = rng.normal(size=(5, 3)), rng.normal(size=(5, 3))
-    model = SimpleNamespace(mass=2.0, moment_of_inertia=0.5, contact_breaking_energy=lambda: 4.0)
-    sim = SimpleNamespace(model=model, v=v, w=w, n=5)
-    ke = 0.5 * 2.0 * (v**2).sum() + 0.5 * 0.5 * (w**2).sum()
-    assert Compress(targets=(0.1,))._kinetic_ratio(sim) == pytest.approx(ke / 5 / 4.0, rel=1e-14)
-    model.contact_breaking_energy = lambda: None  # a law without one: not measured
-    assert Compress(targets=(0.1,))._kinetic_ratio(sim) is None
+    sim = capped[0]
+    v0, w0 = sim.v.copy(), sim.w.copy()  # the module's scene: put its state back afterwards
+    try:
+        rng = np.random.default_rng(3)
+        sim.v[:] = rng.normal(size=sim.v.shape)
+        sim.w[:] = rng.normal(size=sim.w.shape) * 1e7
+        m = sim.model
+        ke = 0.5 * m.mass * (sim.v**2).sum() + 0.5 * m.moment_of_inertia * (sim.w**2).sum()
+        assert Compress(targets=(0.1,))._kinetic_ratio(sim) == pytest.approx(
+            ke / sim.n / m.contact_breaking_energy(), rel=1e-12)
+        led = sim.energies()
+        assert sim.kinetic_energies() == {k: led[k] for k in ("kinetic_translational", "kinetic_rotational")}
+    finally:
+        sim.v[:], sim.w[:] = v0, w0
+    none = SimpleNamespace(model=SimpleNamespace(contact_breaking_energy=lambda: None))
+    assert Compress(targets=(0.1,))._kinetic_ratio(none) is None
 
 
 def test_ice_compression_is_static_by_the_kinetic_bound(capped):

@@ -140,10 +140,7 @@ class Compress(Protocol):
         e_break = sim.model.contact_breaking_energy()
         if not e_break:
             return None
-        m = sim.model
-        ke = 0.5 * m.mass * float(np.einsum("ij,ij->", sim.v, sim.v)) \
-            + 0.5 * m.moment_of_inertia * float(np.einsum("ij,ij->", sim.w, sim.w))
-        return ke / sim.n / e_break
+        return sum(sim.kinetic_energies().values()) / sim.n / e_break
 
     def update(self, sim, context):
         spans = self._check_spanning(sim) if (self.spanning_speed_ratio is not None
