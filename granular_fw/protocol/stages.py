@@ -131,7 +131,8 @@ class Compress(Protocol):
     #: kinetic energy per monomer, over the contact breaking energy, above which a spanning network is
     #: not compressed statically: a monomer then carries the energy to break a contact (N = 1024 at the
     #: defaults: ice 0.02-0.04, ~0.15 at xi_crit = 32 A without losing contacts; silicate 0.5 at phi = 0.1,
-    #: 1.7 at 0.2, 9 at 0.4, where its states lose a third of their contacts; docs/results.md "Fig. 11")
+    #: 1.7 at 0.2, 9 at 0.4, where its states lose a third of their contacts; docs/results.md "Fig. 11"; at
+    #: C_v <= 2.5e-6 silicate reads 0.34-0.36 at N = 256, a floor the rolling avalanches set whatever the rate)
     STATIC_KINETIC_RATIO: ClassVar[float] = 1.0
 
     def _kinetic_ratio(self, sim):
@@ -155,7 +156,8 @@ class Compress(Protocol):
                         f"compression: the kinetic energy per monomer is {k:.2g} x the contact breaking energy at "
                         f"phi = {sim.filling_factor():.3g} with a spanning network (above "
                         f"{self.STATIC_KINETIC_RATIO:g}): the compression is not static and breaks contacts "
-                        f"(lower the rate C_v and the caps max_speed_ratio / spanning_speed_ratio)",
+                        f"(lower the rate C_v: silicate is static from C_v = 5e-6 down, --compression-rate 2.5e-6 "
+                        f"in fig11_silicate, docs/results.md 'Fig. 11'; lower face-speed caps also work, at ~2x the cost)",
                         PhysicsWarning, stacklevel=2)
         r = -self._strain_rate(sim)
         _set_rates(sim, strain=(r, r, r))
