@@ -207,6 +207,15 @@ def test_sweep_table_failure_and_rerun(tiny):
     err = json.loads(open(os.path.join(out, "runs", bad[0]["hash"] + ".error.json")).read())
     assert "Traceback" in err["traceback"] and err["settings"]["boundary_speed"] == 50.0
     assert len(os.listdir(os.path.join(out, "states"))) == 3
+    # each row says how static its state's compression was up to its own phi_init (a running maximum)
+    for r in ok:
+        assert 0 < r["state_contacts_per_monomer"] < 12 and r["state_max_kinetic_over_breaking_spanning"] >= 0
+    by_state = {}
+    for r in ok:
+        by_state.setdefault(r["state_hash"], {})[r["phi_init"]] = r["state_max_kinetic_over_breaking_spanning"]
+    for ks in by_state.values():
+        vals = [ks[p] for p in sorted(ks)]
+        assert vals == sorted(vals), ks
     t0 = time.perf_counter()
     res = run_sweep(load_grid(grid), out, workers=2, retry_failed=False, stream=io.StringIO())
     assert res["done"] == 12 and res["skipped_failed"] == 1 and time.perf_counter() - t0 < 10

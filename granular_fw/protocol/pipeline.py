@@ -235,21 +235,28 @@ def run_compress(cfg: TensileConfig, targets, out="compress.h5", log_stream=None
                      spanning_speed_ratio=cfg.spanning_speed_ratio)
     context = {"virial": vs}
     states = {}
-    if states_dir is not None:
-        os.makedirs(states_dir, exist_ok=True)
+    # how static the compression was up to each target: what a run stretched from that state inherits
+    at_targets = {}
 
-        def snapshot(sim, phi):
+    def snapshot(sim, phi):
+        at_targets[phi] = {"step": int(sim.step), "contacts_per_monomer": len(sim.contacts()) / sim.n,
+                           "max_kinetic_over_breaking_spanning": float(stage.max_kinetic_ratio_spanning),
+                           "max_face_over_sound_speed_spanning": float(stage.max_face_ratio_spanning)}
+        if states_dir is not None:
             states[phi] = state_path(states_dir, phi)
             write_state(sim, cfg, states[phi], phi)
 
-        context["snapshot"] = snapshot
+    if states_dir is not None:
+        os.makedirs(states_dir, exist_ok=True)
+    context["snapshot"] = snapshot
     t0 = time.perf_counter()
     run_stages(sim, [stage], context)
     wall = time.perf_counter() - t0
     _write_observables(writer, vs, led)
     writer.flush()
     r = vs.as_arrays()
-    if len(r.get("pressure", [])) == 0:  # shorter than one stress window: nothing to plot
-        return {"records": r, "plot": None, "wall_time_s": wall, "steps": sim.step, "states": states}
-    png = plot_compression(cfg, r, os.path.splitext(out)[0] + "_pressure.png", model=sim.model)
-    return {"records": r, "plot": png, "wall_time_s": wall, "steps": sim.step, "states": states}
+    res = {"records": r, "plot": None, "wall_time_s": wall, "steps": sim.step, "states": states,
+           "at_targets": at_targets}
+    if len(r.get("pressure", [])):  # shorter than one stress window: nothing to plot
+        res["plot"] = plot_compression(cfg, r, os.path.splitext(out)[0] + "_pressure.png", model=sim.model)
+    return res

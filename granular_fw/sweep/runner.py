@@ -108,6 +108,7 @@ def compress_task(out, sh, settings, targets, meta):
         info["states"].update({repr(float(t)): os.path.basename(p) for t, p in res["states"].items()})
         info["compressions"].append({"targets": sorted(targets), "steps": int(res["steps"]), "n": cfg.n,
                                      "wall_time_s": res["wall_time_s"], "finished": _now(),
+                                     "at_targets": {repr(float(t)): v for t, v in res["at_targets"].items()},
                                      "warnings": _warning_list(caught), **meta})
         atomic_write_json(states_done_path(out, sh), info)
         return {"ok": True, "steps": int(res["steps"]), "wall": time.perf_counter() - t0}
