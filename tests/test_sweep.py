@@ -209,10 +209,11 @@ def test_sweep_table_failure_and_rerun(tiny):
     assert len(os.listdir(os.path.join(out, "states"))) == 3
     # each row says how static its state's compression was up to its own phi_init (a running maximum)
     for r in ok:
-        assert 0 < r["state_contacts_per_monomer"] < 12 and r["state_max_kinetic_over_breaking_spanning"] >= 0
+        assert 0 < r["state_contacts_per_monomer"] < 12 and r["compression_max_kinetic_over_breaking_spanning"] >= 0
+        assert r["compression_max_face_over_sound_speed_spanning"] >= 0
     by_state = {}
     for r in ok:
-        by_state.setdefault(r["state_hash"], {})[r["phi_init"]] = r["state_max_kinetic_over_breaking_spanning"]
+        by_state.setdefault(r["state_hash"], {})[r["phi_init"]] = r["compression_max_kinetic_over_breaking_spanning"]
     for ks in by_state.values():
         vals = [ks[p] for p in sorted(ks)]
         assert vals == sorted(vals), ks

@@ -58,7 +58,7 @@ def _optional_float(text, flag):
 def _kinetic_text(res) -> str:
     """The compression's kinetic energy per monomer over the contact breaking energy, where measured."""
     k = res.get("compression_max_kinetic_over_breaking_spanning")
-    if k is None or not k == k or k <= 0:  # no compression in this run, or a law without a breaking energy
+    if k is None or not k > 0:  # no compression in this run (None, NaN), or a law without a breaking energy
         return ""
     from .stages import Compress
 

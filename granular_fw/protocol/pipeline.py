@@ -235,13 +235,14 @@ def run_compress(cfg: TensileConfig, targets, out="compress.h5", log_stream=None
                      spanning_speed_ratio=cfg.spanning_speed_ratio)
     context = {"virial": vs}
     states = {}
-    # how static the compression was up to each target: what a run stretched from that state inherits
+    # how static the compression was up to each target, under the names of a run's own results
+    # (analysis.results): what a run stretched from that state inherits
     at_targets = {}
 
     def snapshot(sim, phi):
-        at_targets[phi] = {"step": int(sim.step), "contacts_per_monomer": len(sim.contacts()) / sim.n,
-                           "max_kinetic_over_breaking_spanning": float(stage.max_kinetic_ratio_spanning),
-                           "max_face_over_sound_speed_spanning": float(stage.max_face_ratio_spanning)}
+        at_targets[phi] = {"state_contacts_per_monomer": len(sim.contacts()) / sim.n,
+                           "compression_max_kinetic_over_breaking_spanning": float(stage.max_kinetic_ratio_spanning),
+                           "compression_max_face_over_sound_speed_spanning": float(stage.max_face_ratio_spanning)}
         if states_dir is not None:
             states[phi] = state_path(states_dir, phi)
             write_state(sim, cfg, states[phi], phi)

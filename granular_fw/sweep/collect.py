@@ -113,16 +113,16 @@ def _hashes(out, grids=None, all_runs=False):
 
 def _compression(out, sh, phi):
     """Steps and wall time of the compression that made the state this run started from, and how static
-    it was up to this run's phi_init: the contacts per monomer of the state and the largest kinetic energy
-    per monomer over the breaking energy (compressions of a version before it record neither)."""
+    it was up to this run's phi_init (``run_compress``'s ``at_targets``: the state's contacts per monomer,
+    the largest kinetic energy per monomer over E_break and face speed over c_s,eff of the spanning
+    network), under the names a run that compresses itself reports them by (compressions of a version
+    before it record none)."""
     info = read_json(states_done_path(out, sh), {})
     for c in info.get("compressions", []):
         if phi in c.get("targets", []):
-            at = c.get("at_targets", {}).get(repr(float(phi)), {})
             return {"compress_steps": c["steps"], "compress_particle_steps": c["steps"] * c.get("n", 0),
                     "compress_wall_time_s": c.get("wall_time_s"),
-                    "state_contacts_per_monomer": at.get("contacts_per_monomer"),
-                    "state_max_kinetic_over_breaking_spanning": at.get("max_kinetic_over_breaking_spanning")}
+                    **c.get("at_targets", {}).get(repr(float(phi)), {})}
     return {}
 
 
