@@ -174,6 +174,37 @@ def test_fit_report_groups_and_effects():
     assert "exponent of radius = -1.0" in text and "effect of n on C" in text
 
 
+@pytest.mark.parametrize("slope", [0.0, 0.15])
+def test_effect_slope_pairs_runs_that_share_a_state(slope):
+    """A v_b slope under seed-to-seed scatter 6x the within-seed noise, on fig4_vb's unbalanced design
+    (fewer seeds at the slow speeds): the paired fit (one intercept per compressed state) recovers it
+    tightly; the same numbers with a state per run cannot."""
+    from granular_fw.materials import material
+    from granular_fw.physics import tensile_strength_eq33
+    from granular_fw.sweep.fits import effect_slope, report
+
+    rng = np.random.default_rng(11)
+    rows = []
+    for s in range(1, 11):
+        shape = rng.normal(0, 0.3)
+        for vb in (None, 1.0) + ((0.1,) if s <= 6 else ()) + ((0.01,) if s <= 3 else ()):  # None: "auto"
+            v = 0.44 if vb is None else vb
+            p = float(tensile_strength_eq33(material("ice"), 0.1, 0.12)) * (v / 0.1) ** slope
+            rows.append({"seed": s, "status": "ok", "material": "ice", "phi_init": 0.1, "boundary_speed": vb,
+                         "boundary_speed_m_s": v, "state_hash": f"s{s}",
+                         "tensile_strength_coarse_Pa": p * math.exp(shape + rng.normal(0, 0.05))})
+    est, paired = effect_slope(rows, "boundary_speed", n_boot=300)
+    assert paired and est.contains(slope) and est.hi - est.lo < 0.08, est
+    assert est.contains(0.0) == (slope == 0.0)
+    for i, r in enumerate(rows):
+        r["state_hash"] = f"r{i}"
+    loose, paired = effect_slope(rows, "boundary_speed", n_boot=300)
+    assert not paired and loose.hi - loose.lo > 2 * (est.hi - est.lo)
+    assert effect_slope([r for r in rows if r["boundary_speed"] == 0.1], "boundary_speed") is None
+    text = report(rows, keys=("tensile_strength_coarse_Pa",), n_boot=50)
+    assert "d ln C / d ln boundary_speed" in text
+
+
 # --- sweeps: kill -9 and rerun, dask against the pool (bitwise: each run is single-threaded) ---
 
 def _table(out):

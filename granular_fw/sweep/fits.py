@@ -4,7 +4,8 @@
 * Eq. 31: P_max = P0 (gamma / 100 mJ m^-2)^g (r0 / 0.1 um)^b phi_init^a, the exponents of r0 and gamma
   (T19: b = -1, g = +1) by a joint log-linear least-squares fit over whichever of them vary;
 * Eq. 33: C = mean of P_max / (F_c / r0^2 phi_init^1.8) (T19: 0.12);
-* the effect of any other setting (N, v_b, k_n, xi_crit): C per value of that setting.
+* the effect of any other setting (N, v_b, k_n, xi_crit): C per value of that setting, and the slope
+  d ln C / d ln x with its interval (``effect_slope``).
 
 Intervals come from resampling the seeds with replacement (all runs of a drawn seed go in together, so
 the correlation between runs that share an aggregate is kept), with a fixed numpy generator seed.
@@ -167,6 +168,56 @@ def effects(rows, key=COARSE, **kw) -> dict:
     return out
 
 
+def _level(row, setting):
+    """A setting's value as a number: v_b as resolved ("auto" is 0.2 c_s,eff), a material default where
+    the row leaves it unset; None where it has none."""
+    if setting == "boundary_speed":
+        v = row.get("boundary_speed_m_s") if row.get("boundary_speed") is None else row["boundary_speed"]
+        return float(v) if v is not None else None
+    try:
+        v = effective(row, setting)
+    except (AttributeError, TypeError, ValueError, KeyError):
+        return None
+    return v if isinstance(v, (int, float)) and math.isfinite(v) else None
+
+
+def effect_slope(rows, setting, key=COARSE, **kw):
+    """d ln C / d ln x of a positive numeric setting x (N, v_b, k_n, xi_crit), with its seed-bootstrap
+    interval: least squares of ln(P_max / Eq. 33) on ln x. Where a compressed state serves several levels
+    (v_b: one aggregate stretched at every speed), the comparison is paired, with one intercept per state;
+    else (N, k_n, xi_crit: each level compresses its own state) one common intercept. Levels <= 0 (k_n = 0)
+    are left out. T19's "no effect" reads as an interval that holds 0. None when < 2 levels are usable.
+
+    Returns (Estimate, paired)."""
+    use = [(r, _level(r, setting)) for r in usable(rows, key)]
+    use = [(r, x) for r, x in use if x is not None and x > 0]
+    if len({x for _, x in use}) < 2:
+        return None
+    by_state = {}
+    for r, x in use:
+        by_state.setdefault(r.get("state_hash") or id(r), set()).add(x)
+    paired = any(len(v) > 1 for v in by_state.values())
+
+    def stat(rs):
+        pairs = [(r, _level(r, setting)) for r in rs]
+        y = np.log([r[key] / eq33_denominator(r) for r, _ in pairs])
+        x = np.log([v for _, v in pairs])
+        if paired:  # within-state: subtract each state's mean (one intercept per state)
+            g = [r.get("state_hash") or id(r) for r, _ in pairs]
+            for h in set(g):
+                m = np.array([gi == h for gi in g])
+                y[m] -= y[m].mean()
+                x[m] -= x[m].mean()
+        else:
+            y, x = y - y.mean(), x - x.mean()
+        sxx = float(x @ x)
+        if sxx <= 0:
+            raise ValueError("one level")
+        return {"slope": float(x @ y) / sxx}
+
+    return bootstrap([r for r, _ in use], stat, **kw)["slope"], paired
+
+
 def _show(v):
     return "default" if v is None else f"{v:g}" if isinstance(v, float) else str(v)
 
@@ -221,6 +272,11 @@ def report(rows, keys=(COARSE, FINE), n_boot=1000) -> str:
         for k, levels in effects(use, key, n_boot=n_boot).items():
             lines.append(f"effect of {k} on C (T19: none within the error):")
             lines += [f"    {k} = {_show(v)}: C = {e}" for v, e in levels.items()]
+            sl = effect_slope(use, k, key, n_boot=n_boot)
+            if sl is not None:
+                est, paired = sl
+                lines.append(f"    d ln C / d ln {k} = {est}; {'holds' if est.contains(0.0) else 'excludes'} 0"
+                             f" ({'paired by compressed state' if paired else 'unpaired'}{', levels > 0' if 0 in levels else ''})")
         peak = key.replace("tensile_strength", "phi_at_peak").replace("_Pa", "_over_phi_init")
         if any(peak in r for r in use):
             tr = by_level(use, "phi_init", lambda rs: mean_of(rs, peak), n_boot=n_boot)
