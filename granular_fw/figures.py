@@ -107,6 +107,7 @@ def _canonical(row):
                critical_rolling_displacement=effective(row, "critical_rolling_displacement"))
     if out.get("boundary_speed") is None and out.get("boundary_speed_m_s") is not None:
         out["boundary_speed"] = float(out["boundary_speed_m_s"])  # "auto": the resolved 0.2 c_s,eff
+        out["_boundary_speed_auto"] = True
     return out
 
 
@@ -134,6 +135,11 @@ def control_rows(rows, vary):
     if not groups:
         return []
     best = max(groups.values(), key=lambda g: (len({tuple(r.get(k) for k in vary) for r in g}), len(g)))
+    auto = [r for r in best if r.get("_boundary_speed_auto")]
+    if "boundary_speed" in vary and auto:
+        # "auto" resolves from each seed's measured phi (0.4356-0.4360 m/s): one level, at the seeds' mean
+        mean = float(np.mean([r["boundary_speed"] for r in auto]))
+        best = [dict(r, boundary_speed=mean) if r.get("_boundary_speed_auto") else r for r in best]
     return best
 
 
@@ -185,6 +191,9 @@ def fig4(rows, ax_set):
         ax.set_xlabel(label)
         if key != "damping_coefficient":
             ax.set_xscale("log")
+            if key == "n" and st:  # N = 1024, 4096, ...: label the sizes run, not the decades
+                ax.set_xticks([k * scale for k in st], [f"{k * scale:g}" for k in st])
+                ax.minorticks_off()
         else:
             ax.set_xscale("symlog", linthresh=0.01)  # k_n = 0 on the same axis as 0.01-1
             ax.set_xlim(-0.002, 2.0)

@@ -88,6 +88,21 @@ def test_control_rows_hold_every_other_setting_fixed():
     assert sorted({round(r["critical_rolling_displacement"] * 1e10, 6) for r in fig8}) == [2, 8, 32]
 
 
+def test_auto_boundary_speed_is_one_level():
+    """v_b = "auto" resolves from each seed's measured phi (0.4356-0.4360 m/s in fig4_vb): Fig. 4b must
+    show it as one level at the seeds' mean speed, not one point per seed."""
+    from granular_fw.figures import control_rows, seed_means
+
+    rows = [r for r in _rows() if r["phi_init"] == 0.1 and r["material"] == "ice"]
+    for r in rows:
+        if r["boundary_speed"] is None:
+            r["boundary_speed_m_s"] = 0.4356 + 1e-4 * r["seed"]
+    sel = control_rows(rows, ("boundary_speed",))
+    assert sorted({r["boundary_speed"] for r in sel}) == [0.01, pytest.approx(0.4358)]
+    st = seed_means(sel, "boundary_speed")
+    assert [n for (_, _, n) in st.values()] == [3, 3]
+
+
 def test_figures_read_their_own_grid_of_a_shared_sweep_directory(tmp_path):
     """A sweep directory holds several grids: a figure takes its committed grid's runs (manifest), and
     --grid names others; without the figure's grid it falls back to every run."""
