@@ -101,13 +101,13 @@ _NOT_SETTINGS = ("seed", "threads", "initial_state", "frames")
 def _canonical(row):
     """The row with the material's values filled in where it left gamma, xi_crit or v_b at the default, so
     that a run naming the fiducial value and one leaving it out are the same setting."""
-    from .sweep.fits import effective
+    from .sweep.fits import boundary_speed, effective
 
     out = dict(row, radius=float(row["radius"]), surface_energy=effective(row, "surface_energy"),
-               critical_rolling_displacement=effective(row, "critical_rolling_displacement"))
-    if out.get("boundary_speed") is None and out.get("boundary_speed_m_s") is not None:
-        out["boundary_speed"] = float(out["boundary_speed_m_s"])  # "auto": the resolved 0.2 c_s,eff
-        out["_boundary_speed_auto"] = True
+               critical_rolling_displacement=effective(row, "critical_rolling_displacement"),
+               boundary_speed=boundary_speed(row))
+    if row.get("boundary_speed") is None and out["boundary_speed"] is not None:
+        out["_boundary_speed_auto"] = True  # "auto": resolved per seed (control_rows makes it one level)
     return out
 
 

@@ -168,12 +168,17 @@ def effects(rows, key=COARSE, **kw) -> dict:
     return out
 
 
+def boundary_speed(row):
+    """The row's v_b [m/s]: "auto" (None) as resolved, 0.2 c_s,eff of its measured phi; None if unknown."""
+    v = row.get("boundary_speed_m_s") if row.get("boundary_speed") is None else row["boundary_speed"]
+    return float(v) if v is not None else None
+
+
 def _level(row, setting):
-    """A setting's value as a number: v_b as resolved ("auto" is 0.2 c_s,eff), a material default where
-    the row leaves it unset; None where it has none."""
+    """A setting's value as a number: v_b as resolved, a material default where the row leaves it unset;
+    None where it has none."""
     if setting == "boundary_speed":
-        v = row.get("boundary_speed_m_s") if row.get("boundary_speed") is None else row["boundary_speed"]
-        return float(v) if v is not None else None
+        return boundary_speed(row)
     try:
         v = effective(row, setting)
     except (AttributeError, TypeError, ValueError, KeyError):
@@ -189,23 +194,24 @@ def effect_slope(rows, setting, key=COARSE, **kw):
     are left out. T19's "no effect" reads as an interval that holds 0. None when < 2 levels are usable.
 
     Returns (Estimate, paired)."""
-    use = [(r, _level(r, setting)) for r in usable(rows, key)]
-    use = [(r, x) for r, x in use if x is not None and x > 0]
-    if len({x for _, x in use}) < 2:
+    level = {id(r): _level(r, setting) for r in usable(rows, key)}
+    use = [r for r in usable(rows, key) if level[id(r)] is not None and level[id(r)] > 0]
+    if len({level[id(r)] for r in use}) < 2:
         return None
+    state = {id(r): r.get("state_hash") or id(r) for r in use}
     by_state = {}
-    for r, x in use:
-        by_state.setdefault(r.get("state_hash") or id(r), set()).add(x)
+    for r in use:
+        by_state.setdefault(state[id(r)], set()).add(level[id(r)])
     paired = any(len(v) > 1 for v in by_state.values())
+    code = {h: i for i, h in enumerate(by_state)}
 
-    def stat(rs):
-        pairs = [(r, _level(r, setting)) for r in rs]
-        y = np.log([r[key] / eq33_denominator(r) for r, _ in pairs])
-        x = np.log([v for _, v in pairs])
+    def stat(rs):  # a resample holds the same row objects: levels and states are looked up, not recomputed
+        y = np.log([r[key] / eq33_denominator(r) for r in rs])
+        x = np.log([level[id(r)] for r in rs])
         if paired:  # within-state: subtract each state's mean (one intercept per state)
-            g = [r.get("state_hash") or id(r) for r, _ in pairs]
-            for h in set(g):
-                m = np.array([gi == h for gi in g])
+            g = np.array([code[state[id(r)]] for r in rs])
+            for h in np.unique(g):
+                m = g == h
                 y[m] -= y[m].mean()
                 x[m] -= x[m].mean()
         else:
@@ -215,7 +221,7 @@ def effect_slope(rows, setting, key=COARSE, **kw):
             raise ValueError("one level")
         return {"slope": float(x @ y) / sxx}
 
-    return bootstrap([r for r, _ in use], stat, **kw)["slope"], paired
+    return bootstrap(use, stat, **kw)["slope"], paired
 
 
 def _show(v):
