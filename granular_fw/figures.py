@@ -143,6 +143,23 @@ def control_rows(rows, vary):
     return best
 
 
+def paired_ratios(rows, key, reference, value=lambda r: r[COARSE]):
+    """{level of ``key``: (mean, std, n)} of each run's ``value`` over that of the run of the same compressed
+    state (``state_hash``) at ``reference``. v_b is not in the state hash, so fig4_vb stretches one aggregate
+    at every speed: this ratio takes out the seed-to-seed scatter that the unpaired seed means carry."""
+    ref = {}
+    for r in _ok(rows):
+        if r.get(key) == reference and r.get("state_hash"):
+            ref[r["state_hash"]] = value(r)
+    groups = defaultdict(list)
+    for r in _ok(rows):
+        h = r.get("state_hash")
+        if h in ref and r.get(key) is not None and r.get(key) != reference:
+            groups[float(r[key])].append(value(r) / ref[h])
+    return {k: (float(np.mean(v)), float(np.std(v, ddof=1)) if len(v) > 1 else 0.0, len(v))
+            for k, v in sorted(groups.items())}
+
+
 def _has_curves(rows):
     return any(isinstance(r.get("stress_curve"), dict) for r in rows)
 
@@ -165,7 +182,7 @@ def _curve_panel(ax, rows, key, scale, unit):
         # np.interp wants increasing x: the stretch lowers phi, so each curve is reversed
         m = np.mean([np.interp(g, c["filling_factor_coarse"][::-1], c["tensile_stress_coarse_Pa"][::-1])
                      for c in curves], axis=0)
-        name = "default" if level is None else f"{level * scale:g} {unit}"
+        name = "default" if level is None else f"{level * scale:.3g} {unit}"
         ax.plot(g, m, "-", color=f"C{k}", label=f"{name} ({len(curves)} seeds)")
     ax.invert_xaxis()
     ax.set_xlabel(r"$\phi$")
@@ -187,6 +204,17 @@ def fig4(rows, ax_set):
         st = seed_means(sel, key, value=lambda r: r[COARSE] / _eq33(r))
         if st:
             _errorbar(ax, st, scale, label="simulation (seed mean, std)")
+        auto = [r["boundary_speed"] for r in sel if r.get("_boundary_speed_auto")] if key == "boundary_speed" else []
+        if auto and st.get(auto[0]):
+            # the paired comparison the fitted slope uses: each seed's P_max over its own at "auto",
+            # drawn at the auto mean x that ratio (offset right, open)
+            pr = paired_ratios(sel, key, auto[0], value=lambda r: r[COARSE] / _eq33(r))
+            if pr:
+                base = st[auto[0]][0]
+                x = np.array(list(pr)) * scale * 1.12
+                ax.errorbar(x, [base * m for m, _, _ in pr.values()], yerr=[base * e for _, e, _ in pr.values()],
+                            fmt="s", mfc="none", color="C1", capsize=3, label="paired: auto mean x P/P(auto), same seed")
+                ax.legend(fontsize=6)
         ax.axhline(1.0, color="k", ls="--", lw=0.8, label="Eq. 33 (C = 0.12)")
         ax.set_xlabel(label)
         if key != "damping_coefficient":

@@ -231,3 +231,22 @@ def test_figure_all_draws_what_its_sources_allow(small_run, tmp_path):
     assert all(v.endswith(".png") for v in done.values()), done
     no_run = make_all(str(tmp_path / "table.json"), str(tmp_path / "img2"), stream=io.StringIO())
     assert no_run["fig9"].startswith("skipped") and no_run["fig5"].endswith(".png")
+
+
+def test_paired_ratios_take_out_the_seed_scatter():
+    """Fig. 4b's paired series: each seed's P_max over its own at the reference v_b. Seeds that differ by
+    x0.7-x1.3 but share a 0.95 ratio give 0.95 with a small spread; a run whose state has no reference run
+    is left out."""
+    from granular_fw.figures import paired_ratios
+
+    rows = []
+    for seed, scale in enumerate((0.7, 1.0, 1.3)):
+        h = f"s{seed}"
+        rows.append({"status": "ok", "state_hash": h, "boundary_speed": 0.44, "tensile_strength_coarse_Pa": 100 * scale})
+        rows.append({"status": "ok", "state_hash": h, "boundary_speed": 0.1,
+                     "tensile_strength_coarse_Pa": 100 * scale * (0.95 + 0.01 * (seed - 1))})
+    rows.append({"status": "ok", "state_hash": "orphan", "boundary_speed": 0.1, "tensile_strength_coarse_Pa": 10.0})
+    pr = paired_ratios(rows, "boundary_speed", 0.44)
+    assert list(pr) == [0.1]
+    m, s, n = pr[0.1]
+    assert n == 3 and m == pytest.approx(0.95, abs=1e-12) and s == pytest.approx(0.01, rel=1e-9)
