@@ -202,13 +202,19 @@ def test_restart_is_bitwise(tmp_path):
     # interrupt at a checkpoint during compression, resume; then again during stretching
     out = str(tmp_path / "cut.h5")
     total = ref["steps"]
+    import h5py
+
+    walls = []
     for stop in (total // 3, total - 2000):
         r = run_tensile(cfg, out=out, checkpoint_every=1000, max_steps=stop, plots=False)
         assert r["interrupted_at_step"] >= stop
+        with h5py.File(out + ".ckpt") as h:
+            walls.append(float(h["extra"].attrs["wall_s"]))
     res = run_tensile(cfg, out=out, checkpoint_every=1000, plots=False)
     for k in ("tensile_strength_Pa", "phi_at_peak", "steps", "contacts_end"):
         assert res[k] == ref[k], k
-    import h5py
+    # the run's wall time is that of all three segments, not of the last one
+    assert 0 < walls[0] < walls[1] < res["wall_time_s"]
 
     with h5py.File(tmp_path / "ref.h5") as a, h5py.File(out) as b:
         assert np.array_equal(a["particles/all/position/value"][-1], b["particles/all/position/value"][-1])
@@ -345,3 +351,45 @@ def test_virial_observers_own_their_windows():
     total, count = sim.stress_totals()
     assert count == 90
     np.testing.assert_allclose(total / count, c.mean(axis=0), rtol=0, atol=1e-12 * scale)
+
+
+def test_compression_resumes_bitwise_and_counts_its_whole_wall_time(tmp_path):
+    """A compression stopped at a checkpoint (as kill -9 leaves it) resumes to bitwise the states of an
+    uninterrupted one, keeps the states written before the stop, and reports the wall time of all its
+    segments; the checkpoint is removed at the end, and one of other targets is refused."""
+    import h5py
+
+    from granular_fw.protocol.tensile import run_compress, state_path
+
+    cfg = TensileConfig(**SMALL)
+    targets = [0.2, SMALL["phi_init"]]
+    ref = run_compress(cfg, targets, out=str(tmp_path / "ref.h5"), states_dir=str(tmp_path / "ref"))
+    out, sdir = str(tmp_path / "cut.h5"), str(tmp_path / "cut")
+    stops = (ref["steps"] // 3, ref["steps"] - 1500)  # before and after the phi = 0.2 state is written
+    walls = []
+    for stop, written in zip(stops, (False, True)):
+        r = run_compress(cfg, targets, out=out, states_dir=sdir, checkpoint_every=1000, max_steps=stop)
+        assert r["interrupted_at_step"] >= stop and os.path.exists(out + ".ckpt")
+        assert os.path.exists(state_path(sdir, 0.2)) == written
+        with h5py.File(out + ".ckpt") as h:
+            walls.append(float(h["extra"].attrs["wall_s"]))
+    assert 0 < walls[0] < walls[1]
+    with pytest.raises(ValueError, match="different configuration"):
+        run_compress(cfg, [0.2], out=out, states_dir=sdir, checkpoint_every=1000)
+    res = run_compress(cfg, targets, out=out, states_dir=sdir, checkpoint_every=1000)
+    assert res["steps"] == ref["steps"] and sorted(res["states"]) == targets
+    assert res["wall_time_s"] > walls[1]
+    assert res["at_targets"] == ref["at_targets"]
+    assert not os.path.exists(out + ".ckpt")
+    for t in targets:
+        with h5py.File(state_path(str(tmp_path / "ref"), t)) as a, h5py.File(state_path(sdir, t)) as b:
+            keys = [k for k in a if isinstance(a[k], h5py.Dataset)]
+            assert {"x", "v", "w", "hist"} <= set(keys)
+            for key in keys:
+                assert np.array_equal(a[key][()], b[key][()]), (t, key)
+    # the stretch from the resumed state equals that from the uninterrupted one
+    runs = [run_tensile(TensileConfig(**SMALL, initial_state=state_path(d, SMALL["phi_init"])),
+                        out=str(tmp_path / f"s{k}.h5"), plots=False)
+            for k, d in enumerate((str(tmp_path / "ref"), sdir))]
+    for k in ("tensile_strength_Pa", "phi_at_peak", "steps", "contacts_end"):
+        assert runs[0][k] == runs[1][k], k

@@ -362,3 +362,36 @@ def test_rerun_recomputes_from_the_states_and_reports_reproduction(tiny, tmp_pat
     res2 = run_sweep(load_grid(grid), out, workers=2, retry_failed=False, rerun=True, stream=log)
     assert len(res2["rerun"]["same"]) == 12 and "2 to run" in log.getvalue()
     assert _table(out) == ref
+
+
+def test_a_killed_compression_resumes_from_its_checkpoint(tmp_path):
+    """compress_task checkpoints the compression (states/<sh>/compress.h5.ckpt) and a rerun resumes it:
+    the checkpoint of a cut compression is marked with a wall time of 1e6 s, and the finished task's
+    record carries it, with the states and steps of an uninterrupted compression."""
+    import h5py
+
+    from granular_fw.protocol.tensile import run_compress
+    from granular_fw.sweep.collect import read_json, states_done_path
+    from granular_fw.sweep.grid import make_config, state_settings
+    from granular_fw.sweep.runner import compress_task
+
+    grid = tmp_path / "tiny.toml"
+    grid.write_text(TINY)
+    run = next(r for r in load_grid(grid).runs if r["seed"] == 2)
+    sh, settings, targets = state_hash(run), state_settings(run), [0.25, 0.3]
+    cfg = make_config({**settings, "phi_init": 0.3, "threads": 1})
+    ref = compress_task(str(tmp_path / "ref"), sh, settings, targets, {}, checkpoint_every=1000)
+    assert ref["ok"], ref
+    sdir = tmp_path / "cut" / "states" / sh
+    cut = run_compress(cfg, targets, out=str(sdir / "compress.h5"), states_dir=str(sdir), checkpoint_every=1000,
+                       max_steps=ref["steps"] // 2)
+    assert "interrupted_at_step" in cut
+    with h5py.File(sdir / "compress.h5.ckpt", "a") as h:
+        h["extra"].attrs["wall_s"] = 1e6
+    res = compress_task(str(tmp_path / "cut"), sh, settings, targets, {}, checkpoint_every=1000)
+    assert res["ok"] and res["steps"] == ref["steps"], res
+    rec = read_json(states_done_path(str(tmp_path / "cut"), sh), None)["compressions"][-1]
+    assert rec["wall_time_s"] > 1e6
+    assert not (sdir / "compress.h5.ckpt").exists()
+    a = read_json(states_done_path(str(tmp_path / "ref"), sh), None)["compressions"][-1]
+    assert rec["at_targets"] == a["at_targets"]

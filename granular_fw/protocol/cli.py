@@ -215,11 +215,12 @@ def _cmd_tensile(args):
 def _cmd_compress(args):
     from .tensile import run_compress
 
-    _check_outputs(args)
+    _check_outputs(args, checkpoint=True)
     cfg = _config(args)
     targets = args.targets or [cfg.phi_init]
     cfg = cfg.__class__(**{**__import__("attrs").asdict(cfg), "phi_init": max(targets)})
-    res = run_compress(cfg, targets, out=args.out, states_dir=args.states)
+    res = run_compress(cfg, targets, out=args.out, states_dir=args.states, checkpoint_every=args.checkpoint_every,
+                       resume=not args.fresh)
     r = res["records"]
     print(f"{'phi':>10} {'P [Pa]':>12}")
     for phi, p in zip(r["filling_factor"], r["pressure"]):
@@ -259,4 +260,7 @@ def register(sub):
     sp.add_argument("--targets", type=float, nargs="*", help="filling factors to reach (default phi_init)")
     sp.add_argument("--out", default="compress.h5md")
     sp.add_argument("--states", help="directory for the full state at each target (for tensile --initial-state)")
+    sp.add_argument("--checkpoint-every", type=int, default=None,
+                    help="checkpoint interval [steps]; rerunning the same command resumes from OUT.ckpt")
+    sp.add_argument("--fresh", action="store_true", help="ignore an existing checkpoint")
     sp.set_defaults(func=_cmd_compress)

@@ -8,6 +8,7 @@ Nothing here knows the contact law: its time step, t_c and c_s,eff come from the
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import sys
@@ -161,6 +162,7 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5md", checkpoint_every:
     stages.append(stretch)
     context = {"virial": vs, "stage_steps": {}, "stretch": stretch}
     first, resumed = 0, False
+    wall_before = 0.0  # the wall time of the segments before a resume: the run's cost is their sum
     if resume and os.path.exists(ckpt):
         from ..preflight import check_h5_file
 
@@ -169,6 +171,7 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5md", checkpoint_every:
         if extra.get("digest") != cfg.digest():
             raise ValueError(f"checkpoint {ckpt} belongs to a different configuration; remove it or change --out")
         first, resumed = int(extra["stage"]), True
+        wall_before = float(extra.get("wall_s", 0.0))
         for st, st_state in zip(stages, json.loads(extra["stages"])):
             st.load_state_dict(st_state)
         context["stage_steps"] = {int(k): v for k, v in json.loads(extra["stage_steps"]).items()}
@@ -194,7 +197,8 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5md", checkpoint_every:
         writer.flush()
         sim.checkpoint(ckpt, extra={"stage": idx, "digest": cfg.digest(),
                                     "stages": json.dumps([s.state_dict() for s in stages]),
-                                    "stage_steps": json.dumps(context["stage_steps"])})
+                                    "stage_steps": json.dumps(context["stage_steps"]),
+                                    "wall_s": wall_before + time.perf_counter() - wall0})
         if max_steps is not None and sim.step >= max_steps:
             raise _Interrupted()
 
@@ -206,7 +210,7 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5md", checkpoint_every:
                        first_stage=first, resumed=resumed)
         except _Interrupted:
             return {"interrupted_at_step": sim.step}
-    wall = time.perf_counter() - wall0
+    wall = wall_before + time.perf_counter() - wall0
     results = _results(cfg, sim, stages, context, wall)
     writer.observe(sim)
     _write_observables(writer, vs, led)
@@ -221,10 +225,16 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5md", checkpoint_every:
     return results
 
 
-def run_compress(cfg: TensileConfig, targets, out="compress.h5", log_stream=None, states_dir=None) -> dict:
+def run_compress(cfg: TensileConfig, targets, out="compress.h5", log_stream=None, states_dir=None,
+                 checkpoint_every: int | None = None, resume: bool = True, max_steps: int | None = None) -> dict:
     """Compression only: P(phi) with the law's compressive strength overlaid (``granular-fw compress``).
     With ``states_dir``, the full state at each target is saved there (``state_phi<target>.h5``) for
-    ``TensileConfig(initial_state=...)``: one compression serves a whole phi_init sweep."""
+    ``TensileConfig(initial_state=...)``: one compression serves a whole phi_init sweep.
+
+    With ``checkpoint_every``, the full scene (observers and the stage's own state included) is written
+    to ``<out>.ckpt`` every that many steps, and a later call with the same settings and targets resumes
+    from it to the bitwise-same states (an N = 4096 compression is 1.5-3e6 steps: a killed sweep keeps
+    them). ``max_steps`` stops at the first checkpoint past it (tests)."""
     window = cfg.window or 5000
     vs = VirialStress(every=window)
     led = EnergyLedger(every=window)
@@ -250,9 +260,38 @@ def run_compress(cfg: TensileConfig, targets, out="compress.h5", log_stream=None
     if states_dir is not None:
         os.makedirs(states_dir, exist_ok=True)
     context["snapshot"] = snapshot
+    ckpt = os.fspath(out) + ".ckpt"
+    # what a checkpoint must match: the settings, the targets and where the states go
+    digest = hashlib.sha1(json.dumps([cfg.digest(), sorted(float(t) for t in targets),
+                                      None if states_dir is None else os.path.abspath(states_dir)]).encode()).hexdigest()[:16]
+    resumed, wall_before = False, 0.0
+    if resume and os.path.exists(ckpt):
+        from ..preflight import check_h5_file
+
+        check_h5_file(ckpt, f"compression checkpoint {ckpt!r} (remove it to start again)", kind="checkpoint")
+        extra = sim.restore(ckpt)
+        if extra.get("digest") != digest:
+            raise ValueError(f"checkpoint {ckpt} belongs to a different configuration; remove it or change --out")
+        stage.load_state_dict(json.loads(extra["stage"]))
+        at_targets.update({float(k): v for k, v in json.loads(extra["at_targets"]).items()})
+        states.update({float(k): v for k, v in json.loads(extra["states"]).items()})
+        resumed, wall_before = True, float(extra.get("wall_s", 0.0))
     t0 = time.perf_counter()
-    run_stages(sim, [stage], context)
-    wall = time.perf_counter() - t0
+
+    def checkpoint(sim, idx):
+        sim.checkpoint(ckpt, extra={"digest": digest, "stage": json.dumps(stage.state_dict()),
+                                    "at_targets": json.dumps({repr(k): v for k, v in at_targets.items()}),
+                                    "states": json.dumps({repr(k): v for k, v in states.items()}),
+                                    "wall_s": wall_before + time.perf_counter() - t0})
+        if max_steps is not None and sim.step >= max_steps:
+            raise _Interrupted()
+
+    try:
+        run_stages(sim, [stage], context, checkpoint=checkpoint, checkpoint_every=checkpoint_every, resumed=resumed)
+    except _Interrupted:
+        sim.close()
+        return {"interrupted_at_step": sim.step}
+    wall = wall_before + time.perf_counter() - t0
     _write_observables(writer, vs, led)
     writer.flush()
     r = vs.as_arrays()
@@ -260,4 +299,6 @@ def run_compress(cfg: TensileConfig, targets, out="compress.h5", log_stream=None
            "at_targets": at_targets}
     if len(r.get("pressure", [])):  # shorter than one stress window: nothing to plot
         res["plot"] = plot_compression(cfg, r, os.path.splitext(out)[0] + "_pressure.png", model=sim.model)
+    if os.path.exists(ckpt):
+        os.remove(ckpt)
     return res

@@ -86,8 +86,9 @@ def _error_record(exc, **extra):
     return {"ok": False, "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(), **extra}
 
 
-def compress_task(out, sh, settings, targets, meta):
-    """Compress once to every target phi_init; write the states and, last, ``states/<sh>/done.json``."""
+def compress_task(out, sh, settings, targets, meta, checkpoint_every=None):
+    """Compress once to every target phi_init; write the states and, last, ``states/<sh>/done.json``.
+    The compression checkpoints to ``states/<sh>/compress.h5.ckpt`` and a rerun resumes from it."""
     worker_init()
     t0 = time.perf_counter()
     sdir = os.path.join(out, "states", sh)
@@ -98,8 +99,15 @@ def compress_task(out, sh, settings, targets, meta):
         os.makedirs(sdir, exist_ok=True)
         cfg = make_config({**settings, "phi_init": max(targets), "threads": 1})
         with _captured(os.path.join(sdir, "compress.log")) as (log, caught):
-            res = run_compress(cfg, sorted(targets), out=os.path.join(sdir, "compress.h5"), log_stream=log,
-                               states_dir=sdir)
+            kw = dict(out=os.path.join(sdir, "compress.h5"), log_stream=log, states_dir=sdir,
+                      checkpoint_every=checkpoint_every)
+            try:
+                res = run_compress(cfg, sorted(targets), **kw)
+            except ValueError as exc:  # a checkpoint of other targets (the grid gained a phi_init) or a moved DIR
+                if "different configuration" not in str(exc):
+                    raise
+                os.remove(kw["out"] + ".ckpt")
+                res = run_compress(cfg, sorted(targets), **kw)
         missing = [t for t in targets if t not in res["states"]]
         if missing:
             raise RuntimeError(f"the compression ended without reaching phi = {missing}")
@@ -421,7 +429,8 @@ def run_sweep(grids, out, workers=None, dask=None, h5md=False, checkpoint_every=
                                     checkpoint_every, h5md, meta)
                 else:
                     sh, targets = item[1]
-                    fut = ex.submit(compress_task, out, sh, state_settings(runs[groups[sh][0]]), targets, meta)
+                    fut = ex.submit(compress_task, out, sh, state_settings(runs[groups[sh][0]]), targets, meta,
+                                    checkpoint_every)
                 inflight[fut] = item
 
             def failed(item, rec):
