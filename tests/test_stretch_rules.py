@@ -222,3 +222,31 @@ def test_runs_outside_t19s_xi_over_r0_range_say_so():
     assert xi_note(TensileConfig()) is None
     assert xi_note(TensileConfig(critical_rolling_displacement=2e-10)) is None  # 2e-3: the range's edge
     assert xi_note(TensileConfig(critical_rolling_displacement=64e-10)) is not None  # 6.4e-2, above it
+
+
+def test_stretch_warns_near_the_breaking_speed():
+    """v_b over sqrt(2 E_break / m), E_break = 1.542585 F_c delta_c (W07 Eq. 18), m = 4/3 pi r0^3 rho:
+    silicate r0 = 0.6 um has 0.0999 m/s, ice 5.41 m/s. Silicate at v_b = 0.2 c_s,eff(0.3) = 0.0946 m/s warns
+    (ratio 0.95), at 0.05 c_s,eff (0.0236 m/s) not; the ice default at phi_init = 0.1 (0.436 m/s) not."""
+    from types import SimpleNamespace
+
+    import granular_fw as gf
+    from granular_fw.materials import material
+    from granular_fw.protocol.stages import PhysicsWarning, Stretch
+
+    for mat, v_b, warns in ((material("silicate", radius=0.6e-6), 0.0946, True),
+                            (material("silicate", radius=0.6e-6), 0.0236, False), ("ice", 0.436, False)):
+        model = gf.JKRDominikTielens(material=mat)
+        c = model.constants
+        v_break = math.sqrt(2 * 1.542585 * c.critical_force * c.delta_c / (4 / 3 * math.pi * c.r0**3 * model.material.density))
+        st = Stretch(boundary_speed=v_b)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            st._check_breaking_speed(SimpleNamespace(model=model))
+        assert st.breaking_speed_ratio == pytest.approx(v_b / v_break, rel=1e-5)
+        assert any(issubclass(w.category, PhysicsWarning) and "breaking speed" in str(w.message) for w in caught) == warns
+        assert st.breaking_speed_ratio == pytest.approx(v_b / (0.0999 if mat != "ice" else 5.41), rel=2e-3)
+    state = st.state_dict()
+    fresh = Stretch(boundary_speed=0.436)
+    fresh.load_state_dict(state)
+    assert fresh.breaking_speed_ratio == st.breaking_speed_ratio

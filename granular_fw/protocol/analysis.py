@@ -87,6 +87,8 @@ def results(cfg, sim, stages, context, wall) -> dict:
         "sound_speed_m_s": float(stretch.boundary_speed / stretch.speed_ratio),
         "boundary_speed_over_sound_speed": float(stretch.speed_ratio),
         "quasi_static": bool(stretch.quasi_static),
+        # v_b over the breaking speed sqrt(2 E_break / m): warned above Stretch.BREAKING_SPEED_RATIO
+        "boundary_speed_over_breaking_speed": float(stretch.breaking_speed_ratio),
         "stop_reason": stretch.stop_reason,
         "stop_phi_change": stretch.stop_phi_change,
         "compression_rate_Cv": float(cfg.compression_rate),

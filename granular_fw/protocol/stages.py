@@ -334,7 +334,15 @@ class Stretch(Protocol):
     peak: float = -math.inf
     peak_phi: float = math.nan
     speed_ratio: float = math.nan
+    #: v_b over the breaking speed sqrt(2 E_break / m) (nan: the law gives no breaking energy)
+    breaking_speed_ratio: float = math.nan
     stop_reason: str = ""
+
+    #: v_b over sqrt(2 E_break / m) above which the stretch warns: dense silicate (N = 1024, 5 seeds) reads
+    #: 0.48 / 0.27 / 0.08 x Eq. 33 at phi_init = 0.3 / 0.4 / 0.5 with v_b = 0.95 / 1.26 / 1.58 x that speed, and
+    #: 1.7-6x more at a quarter of it; at phi_init = 0.2, 0.63 x reads 7 % below a quarter of it (docs/results.md,
+    #: "Fig. 11"). The ice defaults stretch at 0.08 x (phi_init = 0.1) to 0.4 x (0.5).
+    BREAKING_SPEED_RATIO: ClassVar[float] = 0.5
 
     @boundary_speed.validator
     def _v(self, attribute, value):
@@ -359,8 +367,26 @@ class Stretch(Protocol):
         cs = float(sim.model.network_sound_speed(self.phi_init))
         self.speed_ratio = self.boundary_speed / cs
         check_boundary_speed(self.boundary_speed, cs, self.phi_init, self.allow_dynamic, self.quasi_static_ratio)
+        self._check_breaking_speed(sim)
         self.start_step = sim.step
         _set_rates(sim, speed=(2.0 * self.boundary_speed, 0.0, 0.0))
+
+    def _check_breaking_speed(self, sim):
+        """c_s,eff (T19 Eq. 10) is set by the rolling energy; a contact pulled apart moves on the scale
+        sqrt(2 E_break / m). Where E_roll >> F_c delta_c (silicate: 183, ice: 12) v_b = 0.2 c_s,eff can
+        reach that scale, and the stretch then breaks contacts faster than the network can share the load."""
+        breaking = getattr(sim.model, "contact_breaking_energy", None)
+        e_break = breaking() if breaking is not None else None
+        if not e_break:
+            return
+        v_break = math.sqrt(2.0 * e_break / float(sim.model.mass))
+        self.breaking_speed_ratio = self.boundary_speed / v_break
+        if self.breaking_speed_ratio > self.BREAKING_SPEED_RATIO:
+            warnings.warn(
+                f"v_b = {self.boundary_speed:.4g} m/s is {self.breaking_speed_ratio:.2g} x the breaking speed "
+                f"sqrt(2 E_break / m) = {v_break:.3g} m/s (above {self.BREAKING_SPEED_RATIO:g}): the stretch may not be "
+                f"quasi-static although v_b <= 0.3 c_s,eff (dense silicate reads 2-12x low at 0.95-1.6 x that speed); "
+                f"check P_max at a lower v_b (--v-b-ratio 0.05; docs/results.md 'Fig. 11')", PhysicsWarning, stacklevel=2)
 
     def progress(self, sim):
         """('stretch: phi now -> stop', fraction of the way to the phi stop in ln phi)."""
@@ -400,12 +426,14 @@ class Stretch(Protocol):
 
     def state_dict(self):
         return {"phi_init": self.phi_init, "start_step": self.start_step, "peak": self.peak,
-                "peak_phi": self.peak_phi, "speed_ratio": self.speed_ratio, "stop_reason": self.stop_reason}
+                "peak_phi": self.peak_phi, "speed_ratio": self.speed_ratio, "stop_reason": self.stop_reason,
+                "breaking_speed_ratio": self.breaking_speed_ratio}
 
     def load_state_dict(self, state):
         for k in ("phi_init", "peak", "peak_phi"):
             setattr(self, k, float(state[k]))
         self.speed_ratio = float(state.get("speed_ratio", math.nan))
+        self.breaking_speed_ratio = float(state.get("breaking_speed_ratio", math.nan))
         self.stop_reason = str(state.get("stop_reason", ""))
         self.start_step = int(state["start_step"])
 

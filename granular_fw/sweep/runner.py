@@ -351,7 +351,8 @@ def compare_superseded(out, hashes) -> dict:
             rep["pending"].append(h)
             continue
         a, b = old.get("results", {}), new.get("results", {})
-        keys = sorted(k for k in set(a) | set(b) if k not in VOLATILE and k != "stress_curve")
+        # the results both record: a key an upgrade added (or dropped) is not a different result
+        keys = sorted(k for k in set(a) & set(b) if k not in VOLATILE and k != "stress_curve")
         diff = [k for k in keys if a.get(k) != b.get(k)]
         if diff:
             rep["differ"][h] = diff
