@@ -395,3 +395,18 @@ def test_a_killed_compression_resumes_from_its_checkpoint(tmp_path):
     assert not (sdir / "compress.h5.ckpt").exists()
     a = read_json(states_done_path(str(tmp_path / "ref"), sh), None)["compressions"][-1]
     assert rec["at_targets"] == a["at_targets"]
+
+
+def test_rerun_comparison_reads_the_results_both_record(tmp_path):
+    """A result key an upgrade added is not a difference; a changed value, and a changed value only, is."""
+    from granular_fw.sweep.collect import atomic_write_json, result_path
+    from granular_fw.sweep.runner import SUPERSEDED, compare_superseded
+
+    old = {"tensile_strength_coarse_Pa": 1.0, "steps": 10, "wall_time_s": 5.0}
+    new = {**old, "wall_time_s": 7.0, "boundary_speed_over_breaking_speed": 0.08}
+    os.makedirs(tmp_path / "runs" / SUPERSEDED)
+    for h, (a, b) in {"same": (old, new), "moved": (old, {**new, "steps": 11})}.items():
+        atomic_write_json(str(tmp_path / "runs" / SUPERSEDED / f"{h}.json"), {"results": a})
+        atomic_write_json(result_path(str(tmp_path), h), {"results": b})
+    rep = compare_superseded(str(tmp_path), ["same", "moved"])
+    assert rep["same"] == ["same"] and rep["differ"] == {"moved": ["steps"]}
