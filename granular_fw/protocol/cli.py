@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 OPTIONS = [
     # (flag, config key, type, help)
@@ -186,7 +187,9 @@ def _cmd_tensile(args):
     res = run_tensile(cfg, out=args.out, checkpoint_every=args.checkpoint_every, resume=not args.fresh)
     pred = res["eq33_prediction_Pa"]  # None: the law has no Eq. 33 (no ratio is printed)
     qs = "quasi-static" if res["quasi_static"] else "NOT QUASI-STATIC (quasi_static: false)"
-    print(f"[{qs}] v_b = {res['boundary_speed_m_s']:.4g} m/s = {res['boundary_speed_over_sound_speed']:.3g} c_s,eff; "
+    vbr = res.get("boundary_speed_over_breaking_speed")
+    vbr = f" = {vbr:.2g} v_break" if vbr is not None and math.isfinite(vbr) else ""
+    print(f"[{qs}] v_b = {res['boundary_speed_m_s']:.4g} m/s = {res['boundary_speed_over_sound_speed']:.3g} c_s,eff{vbr}; "
           f"compression face <= {res['compression_max_face_over_sound_speed']:.3g} c_s,eff (cap "
           f"{res['compression_speed_cap']:g}{_spanning_text(res)}){_kinetic_text(res)}; {res['window_steps']}-step windows; "
           f"relax {res['relax_steps']} steps; "
