@@ -93,7 +93,7 @@ FIG4_PANELS = (("n", "fig4_n", "N", 1.0), ("boundary_speed", "fig4_vb", "v_b [cm
                ("damping_coefficient", "fig4_kn", "k_n", 1.0))
 # the committed grid (grids/) each figure draws from when the sweep directory holds it
 FIGURE_GRIDS = {"fig4": tuple(p[1] for p in FIG4_PANELS), "fig5": ("fig5_phi",), "fig6": ("fig6_r0",),
-                "fig7": ("fig7_gamma",), "fig8": ("fig8_xi",), "fig11": ("fig11_silicate",),
+                "fig7": ("fig7_gamma",), "fig8": ("fig8_xi",), "fig11": ("fig11_silicate", "fig11_silicate_vb0.2"),
                 "fig12": ("fig5_phi",), "67p": ("fig5_phi",)}
 _NOT_SETTINGS = ("seed", "threads", "initial_state", "frames")
 
@@ -355,9 +355,33 @@ def fig8(rows, ax_set):
 
 
 def fig11(rows, ax_set):
+    """T19 Fig. 11: silicate P_max against phi_init with Eq. 33. Where the rows hold several v_b / c_s,eff
+    series (fig11_silicate at 0.05 and fig11_silicate_vb0.2), the left panel draws the slowest, and the
+    right one P_max / Eq. 33 of each: how far the dense stretch is from quasi-static at each speed."""
     sil = [r for r in _ok(rows) if r.get("material") == "silicate"]
-    if sil:
+    if not sil:
+        return
+    ratios = sorted({float(r["boundary_speed_ratio"]) for r in sil
+                     if r.get("boundary_speed") is None and r.get("boundary_speed_ratio") is not None})
+    if len(ratios) < 2:
         _vs_phi(sil, ax_set(1, 1, (5, 4))[0], "silicate")
+        return
+    left, right = ax_set(1, 2, (10, 4))
+    series = {q: [r for r in sil if r.get("boundary_speed") is None and r.get("boundary_speed_ratio") == q]
+              for q in ratios}
+    _vs_phi(series[ratios[0]], left, rf"silicate, $v_b$ = {ratios[0]:g} $c_{{s,eff}}$")
+    for k, q in enumerate(ratios):
+        st = seed_means(control_rows(series[q], ("phi_init",)), "phi_init", value=lambda r: r[COARSE] / _eq33(r))
+        if st:
+            x = np.array(list(st)) * (1.0 + 0.04 * k)  # side by side at each phi_init
+            right.errorbar(x, [v[0] for v in st.values()], yerr=[v[1] for v in st.values()], fmt="o-",
+                                    capsize=3, color=f"C{k}", label=rf"$v_b$ = {q:g} $c_{{s,eff}}$ ({max(v[2] for v in st.values())} seeds)")
+    right.axhline(1.0, color="k", ls="--", lw=0.8, label="Eq. 33 (C = 0.12)")
+    right.set_xscale("log")
+    right.set_ylim(0, None)
+    right.set_xlabel(r"$\phi_{init}$")
+    right.set_ylabel(r"$P_{max}$ / Eq. 33")
+    right.legend(fontsize=7)
 
 
 def fig12(rows, ax_set):

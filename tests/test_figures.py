@@ -250,3 +250,34 @@ def test_paired_ratios_take_out_the_seed_scatter():
     assert list(pr) == [0.1]
     m, s, n = pr[0.1]
     assert n == 3 and m == pytest.approx(0.95, abs=1e-12) and s == pytest.approx(0.01, rel=1e-9)
+
+
+def test_fig11_draws_the_slowest_series_and_each_speeds_ratio():
+    """Two silicate v_b / c_s,eff series: the left panel's points are the slow series' seed means, the
+    right panel has one line per series (P_max / Eq. 33, the fast one at half the slow one's)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from granular_fw.figures import FIGURES
+
+    sil = [r for r in _rows() if r["material"] == "silicate"]
+    rows = [dict(r, boundary_speed_ratio=0.05) for r in sil]
+    rows += [dict(r, boundary_speed_ratio=0.2, tensile_strength_coarse_Pa=0.5 * r["tensile_strength_coarse_Pa"])
+             for r in sil]
+    figs = []
+
+    def ax_set(nr, nc, size):
+        fig, axes = plt.subplots(nr, nc, figsize=size, squeeze=False)
+        figs.append(fig)
+        return list(axes.ravel())
+
+    FIGURES["fig11"](rows, ax_set)
+    left, right = figs[0].axes
+    means = seed_means([r for r in rows if r["boundary_speed_ratio"] == 0.05], "phi_init")
+    pts = left.containers[0].lines[0].get_ydata()
+    assert np.allclose(pts, [m for m, _, _ in means.values()])
+    lines = [np.asarray(c.lines[0].get_ydata(), float) for c in right.containers]
+    assert len(lines) == 2 and np.allclose(lines[1], 0.5 * np.asarray(lines[0]))
+    plt.close("all")
