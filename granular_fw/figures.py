@@ -93,7 +93,7 @@ FIG4_PANELS = (("n", "fig4_n", "N", 1.0), ("boundary_speed", "fig4_vb", "v_b [cm
                ("damping_coefficient", "fig4_kn", "k_n", 1.0))
 # the committed grid (grids/) each figure draws from when the sweep directory holds it
 FIGURE_GRIDS = {"fig4": tuple(p[1] for p in FIG4_PANELS), "fig5": ("fig5_phi",), "fig6": ("fig6_r0",),
-                "fig7": ("fig7_gamma",), "fig8": ("fig8_xi",), "fig11": ("fig11_silicate", "fig11_silicate_vb0.2"),
+                "fig7": ("fig7_gamma",), "fig8": ("fig8_xi",), "fig11": ("fig11_silicate", "fig11_silicate_vb0.2", "fig11_silicate_vb0.025"),
                 "fig12": ("fig5_phi",), "67p": ("fig5_phi",)}
 _NOT_SETTINGS = ("seed", "threads", "initial_state", "frames")
 
@@ -356,8 +356,9 @@ def fig8(rows, ax_set):
 
 def fig11(rows, ax_set):
     """T19 Fig. 11: silicate P_max against phi_init with Eq. 33. Where the rows hold several v_b / c_s,eff
-    series (fig11_silicate at 0.05 and fig11_silicate_vb0.2), the left panel draws the slowest, and the
-    right one P_max / Eq. 33 of each: how far the dense stretch is from quasi-static at each speed."""
+    series (fig11_silicate at 0.05, fig11_silicate_vb0.2, fig11_silicate_vb0.025), the left panel draws the
+    slowest of those with the most phi_init, and the right one P_max / Eq. 33 of each: how far the dense
+    stretch is from quasi-static at each speed."""
     sil = [r for r in _ok(rows) if r.get("material") == "silicate"]
     if not sil:
         return
@@ -369,7 +370,11 @@ def fig11(rows, ax_set):
     left, right = ax_set(1, 2, (10, 4))
     series = {q: [r for r in sil if r.get("boundary_speed") is None and r.get("boundary_speed_ratio") == q]
               for q in ratios}
-    _vs_phi(series[ratios[0]], left, rf"silicate, $v_b$ = {ratios[0]:g} $c_{{s,eff}}$")
+    # T19's axes take the slowest series among those that span the most phi_init (a convergence check at
+    # two phi_init, fig11_silicate_vb0.025, is drawn on the right only)
+    n_phi = {q: len({r["phi_init"] for r in series[q]}) for q in ratios}
+    main = min(q for q in ratios if n_phi[q] == max(n_phi.values()))
+    _vs_phi(series[main], left, rf"silicate, $v_b$ = {main:g} $c_{{s,eff}}$")
     for k, q in enumerate(ratios):
         st = seed_means(control_rows(series[q], ("phi_init",)), "phi_init", value=lambda r: r[COARSE] / _eq33(r))
         if st:

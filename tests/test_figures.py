@@ -253,8 +253,9 @@ def test_paired_ratios_take_out_the_seed_scatter():
 
 
 def test_fig11_draws_the_slowest_series_and_each_speeds_ratio():
-    """Two silicate v_b / c_s,eff series: the left panel's points are the slow series' seed means, the
-    right panel has one line per series (P_max / Eq. 33, the fast one at half the slow one's)."""
+    """Silicate v_b / c_s,eff series: the left panel's points are the seed means of the slowest series that
+    spans every phi_init, the right panel has one line per series (P_max / Eq. 33, the fast one at half the
+    slow one's, the one-phi_init check as one point)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -266,6 +267,8 @@ def test_fig11_draws_the_slowest_series_and_each_speeds_ratio():
     rows = [dict(r, boundary_speed_ratio=0.05) for r in sil]
     rows += [dict(r, boundary_speed_ratio=0.2, tensile_strength_coarse_Pa=0.5 * r["tensile_strength_coarse_Pa"])
              for r in sil]
+    # a slower check at one phi_init only: drawn on the right, not on T19's axes
+    rows += [dict(r, boundary_speed_ratio=0.025) for r in sil if r["phi_init"] == 0.4]
     figs = []
 
     def ax_set(nr, nc, size):
@@ -279,5 +282,5 @@ def test_fig11_draws_the_slowest_series_and_each_speeds_ratio():
     pts = left.containers[0].lines[0].get_ydata()
     assert np.allclose(pts, [m for m, _, _ in means.values()])
     lines = [np.asarray(c.lines[0].get_ydata(), float) for c in right.containers]
-    assert len(lines) == 2 and np.allclose(lines[1], 0.5 * np.asarray(lines[0]))
+    assert [len(v) for v in lines] == [1, 3, 3] and np.allclose(lines[2], 0.5 * lines[1])
     plt.close("all")
