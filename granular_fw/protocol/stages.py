@@ -340,8 +340,9 @@ class Stretch(Protocol):
 
     #: v_b over sqrt(2 E_break / m) above which the stretch warns: dense silicate (N = 1024, 5 seeds) reads
     #: 0.48 / 0.27 / 0.08 x Eq. 33 at phi_init = 0.3 / 0.4 / 0.5 with v_b = 0.95 / 1.26 / 1.58 x that speed, and
-    #: 1.7-6x more at a quarter of it; at phi_init = 0.2, 0.63 x reads 7 % below a quarter of it (docs/results.md,
-    #: "Fig. 11"). The ice defaults stretch at 0.08 x (phi_init = 0.1) to 0.4 x (0.5).
+    #: 1.8-6.7x more at a quarter of it, where halving v_b again changes nothing (paired 0.99, 1.03 at 0.4,
+    #: 0.5); at phi_init = 0.2, 0.63 x reads 7 % below a quarter of it (docs/results.md, "Fig. 11"). The ice
+    #: defaults stretch at 0.08 x (phi_init = 0.1) to 0.4 x (0.5).
     BREAKING_SPEED_RATIO: ClassVar[float] = 0.5
 
     @boundary_speed.validator
@@ -385,7 +386,7 @@ class Stretch(Protocol):
             warnings.warn(
                 f"v_b = {self.boundary_speed:.4g} m/s is {self.breaking_speed_ratio:.2g} x the breaking speed "
                 f"sqrt(2 E_break / m) = {v_break:.3g} m/s (above {self.BREAKING_SPEED_RATIO:g}): the stretch may not be "
-                f"quasi-static although v_b <= 0.3 c_s,eff (dense silicate reads 2-12x low at 0.95-1.6 x that speed); "
+                f"quasi-static although v_b <= 0.3 c_s,eff (dense silicate reads 1.8-7x low at 0.95-1.6 x that speed); "
                 f"check P_max at a lower v_b (--v-b-ratio 0.05; docs/results.md 'Fig. 11')", PhysicsWarning, stacklevel=2)
 
     def progress(self, sim):
