@@ -375,12 +375,14 @@ def fig11(rows, ax_set):
     n_phi = {q: len({r["phi_init"] for r in series[q]}) for q in ratios}
     main = min(q for q in ratios if n_phi[q] == max(n_phi.values()))
     _vs_phi(series[main], left, rf"silicate, $v_b$ = {main:g} $c_{{s,eff}}$")
+    others = iter(range(1, len(ratios) + 1))
     for k, q in enumerate(ratios):
         st = seed_means(control_rows(series[q], ("phi_init",)), "phi_init", value=lambda r: r[COARSE] / _eq33(r))
         if st:
             x = np.array(list(st)) * (1.0 + 0.04 * k)  # side by side at each phi_init
+            # the left panel's series keeps its colour (C0) on the right
             right.errorbar(x, [v[0] for v in st.values()], yerr=[v[1] for v in st.values()], fmt="o-",
-                                    capsize=3, color=f"C{k}", label=rf"$v_b$ = {q:g} $c_{{s,eff}}$ ({max(v[2] for v in st.values())} seeds)")
+                                    capsize=3, color="C0" if q == main else f"C{next(others)}", label=rf"$v_b$ = {q:g} $c_{{s,eff}}$ ({max(v[2] for v in st.values())} seeds)")
     right.axhline(1.0, color="k", ls="--", lw=0.8, label="Eq. 33 (C = 0.12)")
     right.set_xscale("log")
     right.set_ylim(0, None)
