@@ -381,8 +381,10 @@ def fig11(rows, ax_set):
         if st:
             x = np.array(list(st)) * (1.0 + 0.04 * k)  # side by side at each phi_init
             # the left panel's series keeps its colour (C0) on the right
-            right.errorbar(x, [v[0] for v in st.values()], yerr=[v[1] for v in st.values()], fmt="o-",
-                                    capsize=3, color="C0" if q == main else f"C{next(others)}", label=rf"$v_b$ = {q:g} $c_{{s,eff}}$ ({max(v[2] for v in st.values())} seeds)")
+            seeds = max(v[2] for v in st.values())
+            right.errorbar(x, [v[0] for v in st.values()], yerr=[v[1] for v in st.values()], fmt="o-", capsize=3,
+                           color="C0" if q == main else f"C{next(others)}",
+                           label=rf"$v_b$ = {q:g} $c_{{s,eff}}$ ({seeds} seeds)")
     right.axhline(1.0, color="k", ls="--", lw=0.8, label="Eq. 33 (C = 0.12)")
     right.set_xscale("log")
     right.set_ylim(0, None)

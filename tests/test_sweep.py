@@ -364,7 +364,7 @@ def test_rerun_recomputes_from_the_states_and_reports_reproduction(tiny, tmp_pat
     assert _table(out) == ref
 
 
-def test_a_killed_compression_resumes_from_its_checkpoint(tmp_path):
+def test_a_killed_compression_resumes_from_its_checkpoint(tmp_path, monkeypatch):
     """compress_task checkpoints the compression (states/<sh>/compress.h5.ckpt) and a rerun resumes it:
     the checkpoint of a cut compression is marked with a wall time of 1e6 s, and the finished task's
     record carries it, with the states and steps of an uninterrupted compression."""
@@ -373,8 +373,11 @@ def test_a_killed_compression_resumes_from_its_checkpoint(tmp_path):
     from granular_fw.protocol.tensile import run_compress
     from granular_fw.sweep.collect import read_json, states_done_path
     from granular_fw.sweep.grid import make_config, state_settings
+    from granular_fw.sweep import runner
     from granular_fw.sweep.runner import compress_task
 
+    # the task runs in this process: keep the pool worker's environment (NUMBA_NUM_THREADS=1) out of it
+    monkeypatch.setattr(runner, "worker_init", lambda: None)
     grid = tmp_path / "tiny.toml"
     grid.write_text(TINY)
     run = next(r for r in load_grid(grid).runs if r["seed"] == 2)
@@ -395,6 +398,14 @@ def test_a_killed_compression_resumes_from_its_checkpoint(tmp_path):
     assert not (sdir / "compress.h5.ckpt").exists()
     a = read_json(states_done_path(str(tmp_path / "ref"), sh), None)["compressions"][-1]
     assert rec["at_targets"] == a["at_targets"]
+    # a checkpoint of other targets (the grid gained a phi_init) is dropped, and the task compresses again
+    odir = tmp_path / "other" / "states" / sh
+    cut = run_compress(cfg, [0.25], out=str(odir / "compress.h5"), states_dir=str(odir), checkpoint_every=1000,
+                       max_steps=ref["steps"] // 2)
+    assert "interrupted_at_step" in cut
+    res = compress_task(str(tmp_path / "other"), sh, settings, targets, {}, checkpoint_every=1000)
+    assert res["ok"] and res["steps"] == ref["steps"], res
+    assert not (odir / "compress.h5.ckpt").exists()
 
 
 def test_rerun_comparison_reads_the_results_both_record(tmp_path):

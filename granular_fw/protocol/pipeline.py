@@ -92,6 +92,22 @@ class _Interrupted(Exception):
     pass
 
 
+class CheckpointMismatchError(ValueError):
+    """A checkpoint written by a run of other settings (or targets, or output place) than this one."""
+
+
+def _restore_checkpoint(sim, ckpt: str, digest: str, what: str = "checkpoint") -> dict:
+    """Load ``ckpt`` into ``sim`` and return its extra attributes; refuse a corrupt file or one whose
+    ``digest`` is not this run's (CheckpointMismatchError: the caller may delete it and start again)."""
+    from ..preflight import check_h5_file
+
+    check_h5_file(ckpt, f"{what} {ckpt!r} (use --fresh to ignore it)", kind="checkpoint")
+    extra = sim.restore(ckpt)
+    if extra.get("digest") != digest:
+        raise CheckpointMismatchError(f"checkpoint {ckpt} belongs to a different configuration; remove it or change --out")
+    return extra
+
+
 def _write_observables(writer, vs, led):
     r = vs.as_arrays()
     if len(r.get("step", [])):
@@ -164,12 +180,7 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5md", checkpoint_every:
     first, resumed = 0, False
     wall_before = 0.0  # the wall time of the segments before a resume: the run's cost is their sum
     if resume and os.path.exists(ckpt):
-        from ..preflight import check_h5_file
-
-        check_h5_file(ckpt, f"checkpoint {ckpt!r} (use --fresh to ignore it)", kind="checkpoint")
-        extra = sim.restore(ckpt)
-        if extra.get("digest") != cfg.digest():
-            raise ValueError(f"checkpoint {ckpt} belongs to a different configuration; remove it or change --out")
+        extra = _restore_checkpoint(sim, ckpt, cfg.digest())
         first, resumed = int(extra["stage"]), True
         wall_before = float(extra.get("wall_s", 0.0))
         for st, st_state in zip(stages, json.loads(extra["stages"])):
@@ -266,12 +277,7 @@ def run_compress(cfg: TensileConfig, targets, out="compress.h5", log_stream=None
                                       None if states_dir is None else os.path.abspath(states_dir)]).encode()).hexdigest()[:16]
     resumed, wall_before = False, 0.0
     if resume and os.path.exists(ckpt):
-        from ..preflight import check_h5_file
-
-        check_h5_file(ckpt, f"compression checkpoint {ckpt!r} (remove it to start again)", kind="checkpoint")
-        extra = sim.restore(ckpt)
-        if extra.get("digest") != digest:
-            raise ValueError(f"checkpoint {ckpt} belongs to a different configuration; remove it or change --out")
+        extra = _restore_checkpoint(sim, ckpt, digest, "compression checkpoint")
         stage.load_state_dict(json.loads(extra["stage"]))
         at_targets.update({float(k): v for k, v in json.loads(extra["at_targets"]).items()})
         states.update({float(k): v for k, v in json.loads(extra["states"]).items()})

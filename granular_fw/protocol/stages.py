@@ -376,8 +376,7 @@ class Stretch(Protocol):
         """c_s,eff (T19 Eq. 10) is set by the rolling energy; a contact pulled apart moves on the scale
         sqrt(2 E_break / m). Where E_roll >> F_c delta_c (silicate: 183, ice: 12) v_b = 0.2 c_s,eff can
         reach that scale, and the stretch then breaks contacts faster than the network can share the load."""
-        breaking = getattr(sim.model, "contact_breaking_energy", None)
-        e_break = breaking() if breaking is not None else None
+        e_break = sim.model.contact_breaking_energy()
         if not e_break:
             return
         v_break = math.sqrt(2.0 * e_break / float(sim.model.mass))

@@ -86,6 +86,18 @@ def _error_record(exc, **extra):
     return {"ok": False, "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(), **extra}
 
 
+def _resume_or_restart(run, ckpt):
+    """``run()``, resuming its checkpoint ``ckpt``; a checkpoint of another configuration (the grid gained
+    a phi_init, DIR was moved) is deleted and the task starts again."""
+    from ..protocol.pipeline import CheckpointMismatchError
+
+    try:
+        return run()
+    except CheckpointMismatchError:
+        os.remove(ckpt)
+        return run()
+
+
 def compress_task(out, sh, settings, targets, meta, checkpoint_every=None):
     """Compress once to every target phi_init; write the states and, last, ``states/<sh>/done.json``.
     The compression checkpoints to ``states/<sh>/compress.h5.ckpt`` and a rerun resumes from it."""
@@ -99,15 +111,10 @@ def compress_task(out, sh, settings, targets, meta, checkpoint_every=None):
         os.makedirs(sdir, exist_ok=True)
         cfg = make_config({**settings, "phi_init": max(targets), "threads": 1})
         with _captured(os.path.join(sdir, "compress.log")) as (log, caught):
-            kw = dict(out=os.path.join(sdir, "compress.h5"), log_stream=log, states_dir=sdir,
-                      checkpoint_every=checkpoint_every)
-            try:
-                res = run_compress(cfg, sorted(targets), **kw)
-            except ValueError as exc:  # a checkpoint of other targets (the grid gained a phi_init) or a moved DIR
-                if "different configuration" not in str(exc):
-                    raise
-                os.remove(kw["out"] + ".ckpt")
-                res = run_compress(cfg, sorted(targets), **kw)
+            path = os.path.join(sdir, "compress.h5")
+            res = _resume_or_restart(lambda: run_compress(cfg, sorted(targets), out=path, log_stream=log,
+                                                          states_dir=sdir, checkpoint_every=checkpoint_every),
+                                     path + ".ckpt")
         missing = [t for t in targets if t not in res["states"]]
         if missing:
             raise RuntimeError(f"the compression ended without reaching phi = {missing}")
@@ -134,15 +141,9 @@ def stretch_task(out, h, sh, settings, state_file, checkpoint_every, h5md, meta)
 
         cfg = make_config({**settings, "threads": 1, "initial_state": state_file})
         work = os.path.join(out, "work", h + ".h5")
-        kw = dict(out=work, checkpoint_every=checkpoint_every, resume=True, plots=False)
         with _captured(os.path.join(out, "logs", h + ".log")) as (log, caught):
-            try:
-                res = run_tensile(cfg, log_stream=log, **kw)
-            except ValueError as exc:  # a checkpoint of another configuration (e.g. DIR was moved)
-                if "different configuration" not in str(exc):
-                    raise
-                os.remove(work + ".ckpt")
-                res = run_tensile(cfg, log_stream=log, **kw)
+            res = _resume_or_restart(lambda: run_tensile(cfg, log_stream=log, out=work, checkpoint_every=checkpoint_every,
+                                                         resume=True, plots=False), work + ".ckpt")
         if "interrupted_at_step" in res:
             raise RuntimeError(f"run_tensile stopped early at step {res['interrupted_at_step']}")
         results = {k: _clean(v) for k, v in res.items() if v is None or isinstance(v, (bool, int, float, str))}
