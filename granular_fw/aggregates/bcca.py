@@ -2,21 +2,24 @@
 
 Algorithm (model_spec E, after Mukai et al. 1992 and Okuzumi et al. 2009; REF ``SimLib::hitAndStick``):
 
-1. start from N = 2**k free monomers of radius r0;
+1. start from N = 2**k free monomers of radius r0 (or of radii r_i: log-normal or from a file, below);
 2. at level l, pair the 2**(k-l) clusters of 2**l monomers at random;
 3. rotate each cluster of a pair by an independent uniform random rotation about its centre of mass;
 4. draw an isotropic direction e and an impact parameter b uniform over the disk perpendicular to e of
    radius b_max = rho1 + rho2 + 2 r0 (rho_k = largest monomer distance from cluster k's centre of mass);
+   unequal radii: b_max = rho1 + rho2 + r_max,1 + r_max,2 (r_max,k the largest radius in cluster k), which
+   bounds |b_perp| <= |x_p,perp| + |x_q,perp| + r_p + r_q of every touching pair;
    cluster 2 starts at c1 + b - D e with D large;
 5. move cluster 2 along +e until the first monomer pair touches: for every pair (p in 1, q in 2),
-   w = x_q - x_p, the travel s solves |w + s e| = 2 r0, smallest root
-   ``s = -(w.e) - sqrt(4 r0^2 - h^2)``, h^2 = |w|^2 - (w.e)^2; the travel is the minimum over pairs.
-   If no pair can touch (h >= 2 r0 for all pairs), redraw e and b;
-6. stick rigidly: exactly one new contact, at d = 2 r0.
+   w = x_q - x_p, the travel s solves |w + s e| = r_p + r_q (= 2 r0 for equal spheres), smallest root
+   ``s = -(w.e) - sqrt((r_p + r_q)^2 - h^2)``, h^2 = |w|^2 - (w.e)^2; the travel is the minimum over
+   pairs, so no pair ever overlaps (every other pair is still at d >= r_i + r_j).
+   If no pair can touch (h >= r_p + r_q for all pairs), redraw e and b;
+6. stick rigidly: exactly one new contact, at d = r_p + r_q; re-centre on the centre of mass (masses r_i^3).
 
 The touch search works in the frame (t, u, v) = (x.e, x.e1, x.e2). Only pairs whose projections onto the
 plane perpendicular to e are closer than 2 r0 can touch, so cluster 1's projections go into a 2-D spatial
-hash with cells of side 2 r0 and each monomer of cluster 2 visits the 3 x 3 cells around its own
+hash with cells of side 2 r0 (r_max,1 + r_max,2 for unequal radii) and each monomer of cluster 2 visits the 3 x 3 cells around its own
 projection: O(n1 + n2) per try instead of O(n1 n2). The distance D drops out (only s - D is needed).
 
 Monomer order encodes the hierarchy: every aligned block ``[j 2**l, (j+1) 2**l)`` of the final
@@ -25,6 +28,11 @@ formation order, level by level: contacts ``[N - N/2**l, N - N/2**(l+1))`` were 
 
 Everything random comes from ``Generator.random()`` (uniform doubles), which numba and numpy draw
 identically from the same bit generator, so an aggregate is a pure function of its seed, with or without JIT.
+
+Polydisperse monomers (issue 26): ``radius_sigma > 0`` draws r_i = r_med exp(sigma z_i) from the seed's
+generator (numpy ``standard_normal``, before any aggregation draw), ``radii_file`` reads them (radii.py).
+The kernel works in units of the median radius; with all radii equal every operation is the one of the
+monodisperse algorithm, and sigma = 0 draws nothing, so monodisperse aggregates are bit for bit those of before.
 """
 
 from __future__ import annotations
@@ -85,6 +93,20 @@ def _check_contacts(inst, attribute, value):
         raise ValueError(f"contacts index out of range [0, {n})")
 
 
+def _radii_converter(r):
+    return None if r is None else _readonly(np.asarray(r, dtype=np.float64))
+
+
+def _check_radii(inst, attribute, value):
+    if value is None:
+        return
+    n = inst.positions.shape[0]
+    if value.shape != (n,):
+        raise ValueError(f"radii must have shape (N,) = ({n},), got {value.shape}")
+    if not (np.all(np.isfinite(value)) and np.all(value > 0)):
+        raise ValueError("radii must be finite lengths > 0 m")
+
+
 def _positive_length(inst, attribute, value):
     if not (math.isfinite(value) and value > 0.0):
         raise ValueError(f"{attribute.name} must be a finite length > 0 m, got {value!r}")
@@ -101,16 +123,19 @@ def _length_converter(value) -> float:
 
 @attrs.frozen(eq=False)
 class Aggregate:
-    """A rigid aggregate of identical spherical monomers, as built by hit-and-stick.
+    """A rigid aggregate of spherical monomers, as built by hit-and-stick.
 
     Attributes
     ----------
-    positions : (N, 3) float64, metres, centred at the centre of mass; read-only.
-    radius : monomer radius r0 in metres.
-    contacts : (M, 2) int64 index pairs at first touch (d = 2 r0, delta = 0); M = N - 1 for a BCCA/BPCA tree.
+    positions : (N, 3) float64, metres, centred at the centre of mass (masses r_i^3); read-only.
+    radius : monomer radius r0 in metres; for unequal monomers the reference (median) radius, the length
+        unit of R_g/r0 in the fractal analysis.
+    contacts : (M, 2) int64 index pairs at first touch (d = r_i + r_j, delta = 0); M = N - 1 for a BCCA/BPCA
+        tree.
     seed : the integer seed of ``numpy.random.default_rng`` that reproduces the aggregate (None if unknown).
     method : "bcca", "bpca" or a free label for imported data.
     material : material name, metadata only.
+    radii : (N,) float64 per-monomer radii in metres, or None when every monomer has ``radius``.
     """
 
     positions: np.ndarray = attrs.field(converter=_positions_converter, validator=_check_positions)
@@ -119,11 +144,22 @@ class Aggregate:
     seed: Optional[int] = attrs.field(default=None)
     method: str = attrs.field(default="unknown", converter=str)
     material: Optional[str] = attrs.field(default=None)
+    radii: Optional[np.ndarray] = attrs.field(default=None, converter=_radii_converter, validator=_check_radii)
 
     @property
     def n(self) -> int:
         """Number of monomers N."""
         return int(self.positions.shape[0])
+
+    @property
+    def monomer_radii(self) -> np.ndarray:
+        """(N,) radius of each monomer in metres (``radii``, or ``radius`` repeated)."""
+        return self.radii if self.radii is not None else np.full(self.n, self.radius)
+
+    @property
+    def polydisperse(self) -> bool:
+        """True when the monomers have unequal radii."""
+        return self.radii is not None and bool(np.any(self.radii != self.radii[0]))
 
     @property
     def hierarchical(self) -> bool:
@@ -134,12 +170,14 @@ class Aggregate:
     def __repr__(self) -> str:
         return (
             f"Aggregate(method={self.method!r}, n={self.n}, radius={self.radius:.4g} m, "
-            f"contacts={len(self.contacts)}, seed={self.seed}, material={self.material!r})"
+            f"contacts={len(self.contacts)}, seed={self.seed}, material={self.material!r}"
+            + (f", radii {self.radii.min():.4g} ... {self.radii.max():.4g} m" if self.radii is not None else "")
+            + ")"
         )
 
 
 # --------------------------------------------------------------------------------------------------------------
-# BCCA kernels (unit monomer radius inside; the caller scales to metres)
+# BCCA kernels (radii in units of the median radius inside; the caller scales to metres)
 # --------------------------------------------------------------------------------------------------------------
 
 
@@ -171,11 +209,21 @@ def _max_radius(pos, start, stop):
 
 
 @njit(cache=True)
-def _touch_travel(pos, a, m, e, e1, e2, bu, bv, sep, tp, up, vp, cell_start, fill, cell_items, mask):
+def _max_of(v, start, stop):
+    out = v[start]
+    for i in range(start + 1, stop):
+        if v[i] > out:
+            out = v[i]
+    return out
+
+
+@njit(cache=True)
+def _touch_travel(pos, rad, a, m, e, e1, e2, bu, bv, sep, tp, up, vp, cell_start, fill, cell_items, mask):
     """First-touch travel of block [a+m, a+2m) moving along +e past block [a, a+m).
 
     Returns (sigma, p, q) with sigma = s - D the travel relative to the start plane (inf on a miss).
-    The 2-D hash of block 1's projections is built here in the (e1, e2) plane, cell side = sep = 2 r0.
+    The 2-D hash of block 1's projections is built here in the (e1, e2) plane, cell side = sep, the largest
+    touching distance r_p + r_q between the blocks (2 r0 for equal spheres); ``rad`` holds each slot's radius.
     """
     nb = mask + 1
     inv_h = 1.0 / sep
@@ -202,7 +250,6 @@ def _touch_travel(pos, a, m, e, e1, e2, bu, bv, sep, tp, up, vp, cell_start, fil
         cell_items[fill[h]] = i
         fill[h] += 1
 
-    sep2 = sep * sep
     best = np.inf
     bp = -1
     bq = -1
@@ -212,6 +259,7 @@ def _touch_travel(pos, a, m, e, e1, e2, bu, bv, sep, tp, up, vp, cell_start, fil
         y = pos[b0 + j, 1]
         z = pos[b0 + j, 2]
         tq = x * e[0] + y * e[1] + z * e[2]
+        rq = rad[b0 + j]
         uq = x * e1[0] + y * e1[1] + z * e1[2] + bu
         vq = x * e2[0] + y * e2[1] + z * e2[2] + bv
         cx = int(math.floor(uq * inv_h))
@@ -224,8 +272,10 @@ def _touch_travel(pos, a, m, e, e1, e2, bu, bv, sep, tp, up, vp, cell_start, fil
                     du = uq - up[i]
                     dv = vq - vp[i]
                     h2 = du * du + dv * dv
+                    dij = rad[a + i] + rq
+                    sep2 = dij * dij
                     if h2 < sep2:
-                        # w.e = (tq - D) - tp; s = -(w.e) - sqrt(sep^2 - h^2); sigma = s - D
+                        # w.e = (tq - D) - tp; s = -(w.e) - sqrt((r_p + r_q)^2 - h^2); sigma = s - D
                         sig = tp[i] - tq - math.sqrt(sep2 - h2)
                         if sig < best:
                             best = sig
@@ -235,11 +285,16 @@ def _touch_travel(pos, a, m, e, e1, e2, bu, bv, sep, tp, up, vp, cell_start, fil
 
 
 @njit(cache=True)
-def _bcca_kernel(k, rng):
-    """Hierarchical BCCA of 2**k monomers of unit radius. Returns (positions, contacts, tries)."""
+def _bcca_kernel(k, rng, radii):
+    """Hierarchical BCCA of 2**k monomers of radii ``radii`` (units of the median; all 1.0 for equal spheres).
+
+    Returns (positions, contacts, tries, slot radii). With all radii 1.0 each floating-point operation is
+    the one of the equal-sphere algorithm (sep = 1 + 1, weights 1), so the positions are bit for bit the same.
+    """
     n = 1 << k
-    sep = 2.0
     pos = np.zeros((n, 3))
+    rad = radii.copy()
+    rbuf = np.empty(n)
     buf = np.empty((n, 3))
     label = np.arange(n)
     lbuf = np.empty(n, dtype=np.int64)
@@ -275,8 +330,10 @@ def _bcca_kernel(k, rng):
                 buf[dst + i, 1] = pos[src + i, 1]
                 buf[dst + i, 2] = pos[src + i, 2]
                 lbuf[dst + i] = label[src + i]
+                rbuf[dst + i] = rad[src + i]
         pos, buf = buf, pos
         label, lbuf = lbuf, label
+        rad, rbuf = rbuf, rad
         # hash table size: a power of two >= 2m keeps buckets short
         nb = 1
         while nb < 2 * m:
@@ -288,6 +345,8 @@ def _bcca_kernel(k, rng):
             _rotate_block(pos, a, a + m, rot)
             random_rotation(rng, rot)
             _rotate_block(pos, a + m, a + 2 * m, rot)
+            # largest touching distance between the two clusters: the hash cell side and the b_max margin
+            sep = _max_of(rad, a, a + m) + _max_of(rad, a + m, a + 2 * m)
             b_max = _max_radius(pos, a, a + m) + _max_radius(pos, a + m, a + 2 * m) + sep
             while True:
                 tries += 1
@@ -295,7 +354,7 @@ def _bcca_kernel(k, rng):
                 orthonormal_basis(e, e1, e2)
                 bu, bv = random_impact(rng, b_max)
                 sig, p, q = _touch_travel(
-                    pos, a, m, e, e1, e2, bu, bv, sep, tp, up, vp, cell_start, fill, cell_items, mask
+                    pos, rad, a, m, e, e1, e2, bu, bv, sep, tp, up, vp, cell_start, fill, cell_items, mask
                 )
                 if p >= 0:
                     break
@@ -307,19 +366,22 @@ def _bcca_kernel(k, rng):
                 pos[i, 0] += s0
                 pos[i, 1] += s1
                 pos[i, 2] += s2
-            snap_to_contact(pos, a + m, a + 2 * m, p, q, sep)
+            snap_to_contact(pos, a + m, a + 2 * m, p, q, rad[p] + rad[q])
             contacts[nc, 0] = label[p]
             contacts[nc, 1] = label[q]
             nc += 1
-            # re-centre the merged cluster on its centre of mass (rotations are about the c.o.m.)
+            # re-centre the merged cluster on its centre of mass, masses r^3 (rotations are about the c.o.m.)
             cx = 0.0
             cy = 0.0
             cz = 0.0
+            wsum = 0.0
             for i in range(a, a + 2 * m):
-                cx += pos[i, 0]
-                cy += pos[i, 1]
-                cz += pos[i, 2]
-            inv = 1.0 / (2 * m)
+                w = rad[i] * rad[i] * rad[i]
+                cx += w * pos[i, 0]
+                cy += w * pos[i, 1]
+                cz += w * pos[i, 2]
+                wsum += w
+            inv = 1.0 / wsum
             cx *= inv
             cy *= inv
             cz *= inv
@@ -336,7 +398,7 @@ def _bcca_kernel(k, rng):
         j = slot[contacts[c, 1]]
         contacts[c, 0] = min(i, j)
         contacts[c, 1] = max(i, j)
-    return pos, contacts, tries
+    return pos, contacts, tries, rad
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -363,6 +425,40 @@ def _check_seed(seed) -> int:
     return int(seed)
 
 
+def _optional_length(value):
+    return None if value is None else _length_converter(value)
+
+
+def _optional_positive_length(inst, attribute, value):
+    if value is not None:
+        _positive_length(inst, attribute, value)
+
+
+def _radii_field(r):
+    return None if r is None else np.asarray(r, dtype=np.float64)
+
+
+def _sigma_field(value) -> float:
+    from .radii import check_radius_sigma
+
+    return check_radius_sigma(value)
+
+
+def finish_aggregate(pos, contacts, ref, rel, rad_out, seed, method, material) -> Aggregate:
+    """Scale kernel output (units of ``ref``) to metres and centre it on the centre of mass: the plain mean
+    for equal spheres (as always), masses r^3 otherwise. Shared by BCCA and BPCA."""
+    pos *= ref
+    if rel is None:
+        pos -= pos.mean(axis=0)
+        radii = None
+    else:
+        radii = rad_out * ref
+        w = radii**3
+        pos -= (w[:, None] * pos).sum(axis=0) / w.sum()
+    return Aggregate(positions=pos, radius=ref, contacts=contacts, seed=seed, method=method, material=material,
+                     radii=radii)
+
+
 @attrs.frozen
 class BCCA:
     """Parameters of a hierarchical BCCA (model_spec E).
@@ -370,32 +466,40 @@ class BCCA:
     Parameters
     ----------
     n : number of monomers, a power of two 2**k (k >= 1).
-    radius : monomer radius r0 in metres (float) or a length string such as "0.1um".
+    radius : monomer radius r0 in metres (float) or a length string such as "0.1um"; with unequal monomers the
+        median radius (None with ``radii``: their median).
     material : material name, carried as metadata.
+    radius_sigma : sigma of ln r of log-normal monomer radii (0 = equal spheres, the default), drawn from the
+        seed's generator.
+    radii : (n,) monomer radii in metres (e.g. ``radii.read_radii_file``) instead of a log-normal; monomer i
+        of the input is the i-th free monomer (the random pairing mixes them).
     """
 
     n: int = attrs.field(validator=_check_power_of_two)
-    radius: float = attrs.field(converter=_length_converter, validator=_positive_length)
+    radius: Optional[float] = attrs.field(converter=_optional_length, validator=_optional_positive_length)
     material: Optional[str] = attrs.field(default=None)
+    radius_sigma: float = attrs.field(default=0.0, converter=_sigma_field)
+    radii: Optional[np.ndarray] = attrs.field(default=None, converter=_radii_field, eq=False)
 
     def generate(self, seed: Optional[int]) -> Aggregate:
-        """Build one aggregate from ``numpy.random.default_rng(seed)``."""
+        """Build one aggregate from ``numpy.random.default_rng(seed)`` (radii drawn first, then the merges)."""
+        from .radii import monomer_radii
+
         seed = _check_seed(seed)
         rng = np.random.default_rng(seed)
+        ref, rel = monomer_radii(int(self.n), self.radius, self.radius_sigma, self.radii, rng)
         k = int(self.n).bit_length() - 1
-        pos, contacts, _ = _bcca_kernel(k, rng)
-        pos *= self.radius
-        pos -= pos.mean(axis=0)
-        return Aggregate(
-            positions=pos, radius=self.radius, contacts=contacts, seed=seed, method="bcca", material=self.material
-        )
+        pos, contacts, _, rad = _bcca_kernel(k, rng, np.ones(int(self.n)) if rel is None else rel)
+        return finish_aggregate(pos, contacts, ref, rel, rad, seed, "bcca", self.material)
 
 
-def generate_bcca(n: int, radius, seed: Optional[int] = None, material: Optional[str] = None) -> Aggregate:
+def generate_bcca(n: int, radius, seed: Optional[int] = None, material: Optional[str] = None,
+                  radius_sigma: float = 0.0, radii=None) -> Aggregate:
     """Hierarchical BCCA of ``n = 2**k`` monomers of radius ``radius`` (m, or e.g. "0.1um").
 
-    Same seed, same aggregate (bit for bit). See the module docstring for the algorithm and the ordering
-    of monomers and contacts (aligned blocks of 2**l monomers are the level-l sub-clusters).
+    ``radius_sigma > 0``: log-normal radii of median ``radius``; ``radii``: given radii (m). Same seed, same
+    aggregate (bit for bit). See the module docstring for the algorithm and the ordering of monomers and
+    contacts (aligned blocks of 2**l monomers are the level-l sub-clusters).
     """
-    return BCCA(n=n, radius=radius, material=material).generate(seed)
+    return BCCA(n=n, radius=radius, material=material, radius_sigma=radius_sigma, radii=radii).generate(seed)
 

@@ -12,10 +12,15 @@ Monomers arrive one at a time on straight lines and stick where they first touch
    coordinates of x_p relative to the line; the first touch is the smallest s_p. On a miss, redraw e and b;
 4. stick (one new contact at d = 2 r0) and repeat until N monomers.
 
+Unequal monomers (issue 26; radii as in bcca.py): the touching distance of monomers j and i is r_j + r_i,
+b_max = rho + r_max + r_i (r_max the largest radius in the cluster so far), and the hash lengths below scale
+with the largest radius r_max of all N (cells 2.5 r_max, samples every 2 r_max). With all radii equal every
+operation is the equal-sphere one, bit for bit.
+
 Touch search: a 3-D spatial hash (cells of side 2.5 r0, linked lists) of the cluster grown so far. The line is
 sampled every 2 r0; each sample visits the 3 x 3 x 3 cells around its own cell, which covers every monomer
 within sqrt(2^2 + 1^2) r0 = 2.24 r0 < 2.5 r0 of the sample, hence every monomer within 2 r0 of the line near
-that sample. Samples run in the direction of travel and stop once no later sample can beat the best touch,
+that sample (unequal radii: within r_j + r_i <= 2 r_max of the line, sqrt(2^2 + 1^2) r_max < 2.5 r_max). Samples run in the direction of travel and stop once no later sample can beat the best touch,
 so a hit costs O(depth / r0), not O(N).
 """
 
@@ -31,8 +36,11 @@ from numba import njit
 from .bcca import (
     Aggregate,
     _check_seed,
-    _length_converter,
-    _positive_length,
+    _optional_length,
+    _optional_positive_length,
+    _radii_field,
+    _sigma_field,
+    finish_aggregate,
     orthonormal_basis,
     random_direction,
     random_impact,
@@ -56,11 +64,15 @@ def _cell_of(x, inv_h):
 
 
 @njit(cache=True)
-def _bpca_kernel(n, rng):
-    """BPCA of n monomers of unit radius. Returns (positions, contacts, tries)."""
-    sep = 2.0
-    sep2 = sep * sep
-    inv_h = 1.0 / _CELL
+def _bpca_kernel(n, rng, rad):
+    """BPCA of n monomers of radii ``rad`` (units of the median; all 1.0 for equal spheres).
+    Returns (positions, contacts, tries)."""
+    rmax_all = rad[0]
+    for j in range(1, n):
+        if rad[j] > rmax_all:
+            rmax_all = rad[j]
+    step = _STEP * rmax_all
+    inv_h = 1.0 / (_CELL * rmax_all)
     pos = np.zeros((n, 3))
     contacts = np.empty((max(n - 1, 0), 2), dtype=np.int64)
     nb = 1
@@ -75,6 +87,7 @@ def _bpca_kernel(n, rng):
     sy = 0.0
     sz = 0.0
     rho = 0.0  # upper bound of max |x_i - c|
+    rmax = rad[0]  # largest radius in the cluster so far
     e = np.empty(3)
     e1 = np.empty(3)
     e2 = np.empty(3)
@@ -91,6 +104,8 @@ def _bpca_kernel(n, rng):
                 if d2 > r2:
                     r2 = d2
             rho = math.sqrt(r2)
+        ri = rad[i]
+        sep = rmax + ri  # largest touching distance of the new monomer
         b_max = rho + sep
         while True:
             tries += 1
@@ -103,9 +118,9 @@ def _bpca_kernel(n, rng):
             best = np.inf
             bp = -1
             # monomers lie within rho of c, so their axial coordinate t is within [-rho, rho]
-            tau = -rho - 0.5 * _STEP
-            while tau <= rho + 0.5 * _STEP:
-                if tau - 0.5 * _STEP - sep > best:
+            tau = -rho - 0.5 * step
+            while tau <= rho + 0.5 * step:
+                if tau - 0.5 * step - sep > best:
                     break  # every monomer found later has t > best + sep, hence s > best
                 qx = p0x + tau * e[0]
                 qy = p0y + tau * e[1]
@@ -123,19 +138,23 @@ def _bpca_kernel(n, rng):
                                 wz = pos[j, 2] - p0z
                                 t = wx * e[0] + wy * e[1] + wz * e[2]
                                 h2 = wx * wx + wy * wy + wz * wz - t * t
+                                dj = rad[j] + ri
+                                sep2 = dj * dj
                                 if h2 < sep2:
                                     s = t - math.sqrt(sep2 - h2)
                                     if s < best:
                                         best = s
                                         bp = j
                                 j = nxt[j]
-                tau += _STEP
+                tau += step
             if bp >= 0:
                 break
         pos[i, 0] = p0x + best * e[0]
         pos[i, 1] = p0y + best * e[1]
         pos[i, 2] = p0z + best * e[2]
-        snap_to_contact(pos, i, i + 1, bp, i, sep)
+        snap_to_contact(pos, i, i + 1, bp, i, rad[bp] + ri)
+        if ri > rmax:
+            rmax = ri
         contacts[i - 1, 0] = bp
         contacts[i - 1, 1] = i
         hh = _hash3(_cell_of(pos[i, 0], inv_h), _cell_of(pos[i, 1], inv_h), _cell_of(pos[i, 2], inv_h), mask)
@@ -162,22 +181,28 @@ def _check_n(inst, attribute, value):
 
 @attrs.frozen
 class BPCA:
-    """Parameters of a ballistic particle-cluster aggregate: any ``n >= 1``, radius in m (or "0.1um")."""
+    """Parameters of a ballistic particle-cluster aggregate: any ``n >= 1``, radius in m (or "0.1um");
+    ``radius_sigma`` and ``radii`` as for :class:`granular_fw.aggregates.BCCA` (monomer i arrives i-th)."""
 
     n: int = attrs.field(validator=_check_n)
-    radius: float = attrs.field(converter=_length_converter, validator=_positive_length)
+    radius: Optional[float] = attrs.field(converter=_optional_length, validator=_optional_positive_length)
     material: Optional[str] = attrs.field(default=None)
+    radius_sigma: float = attrs.field(default=0.0, converter=_sigma_field)
+    radii: Optional[np.ndarray] = attrs.field(default=None, converter=_radii_field, eq=False)
 
     def generate(self, seed: Optional[int]) -> Aggregate:
+        from .radii import monomer_radii
+
         seed = _check_seed(seed)
-        pos, contacts, _ = _bpca_kernel(int(self.n), np.random.default_rng(seed))
-        pos *= self.radius
-        pos -= pos.mean(axis=0)
-        return Aggregate(
-            positions=pos, radius=self.radius, contacts=contacts, seed=seed, method="bpca", material=self.material
-        )
+        rng = np.random.default_rng(seed)
+        ref, rel = monomer_radii(int(self.n), self.radius, self.radius_sigma, self.radii, rng)
+        rad = np.ones(int(self.n)) if rel is None else np.ascontiguousarray(rel)
+        pos, contacts, _ = _bpca_kernel(int(self.n), rng, rad)
+        return finish_aggregate(pos, contacts, ref, rel, rad, seed, "bpca", self.material)
 
 
-def generate_bpca(n: int, radius, seed: Optional[int] = None, material: Optional[str] = None) -> Aggregate:
-    """Ballistic particle-cluster aggregate of ``n`` monomers (contacts[i-1] = (parent, i))."""
-    return BPCA(n=n, radius=radius, material=material).generate(seed)
+def generate_bpca(n: int, radius, seed: Optional[int] = None, material: Optional[str] = None,
+                  radius_sigma: float = 0.0, radii=None) -> Aggregate:
+    """Ballistic particle-cluster aggregate of ``n`` monomers (contacts[i-1] = (parent, i)); unequal radii as
+    :func:`generate_bcca`."""
+    return BPCA(n=n, radius=radius, material=material, radius_sigma=radius_sigma, radii=radii).generate(seed)
