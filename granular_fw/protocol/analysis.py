@@ -11,6 +11,17 @@ import numpy as np
 
 from .stages import Compress, Relax, windows_per_group
 
+#: the pinned estimator of the tensile strength (issue 25; docs/tensile.md, "The estimator"). T19 section 3.1
+#: reads: "We choose the number of time steps when the rate of change of the volume filling factor does not
+#: exceed 10%. [...] The maximum value of tensile stress is called the tensile strength": the maximum of P_x
+#: over averaging windows as long as phi allows within a 10 % change, i.e. the merged windows below. The
+#: maximum over the 10^4-step stress windows (``tensile_strength_Pa``) stays as the second column.
+ESTIMATOR = "tensile_strength_coarse_Pa"
+ESTIMATOR_PHI = "phi_at_peak_coarse_over_phi_init"
+ESTIMATOR_READING = ("T19 sections 2.5 and 3.1 read literally: P_x averaged over windows whose length is the number "
+                     "of steps in which phi changes by at most 10 % (10^4 steps at least), and P_max the largest "
+                     "of those averages; the maximum over the 10^4-step windows is the other column (_fine)")
+
 
 def coarsen_windows(px, phi, counts, phi_start, max_phi_change=0.1):
     """Merge consecutive stress windows into the longest fixed-size groups within which phi changes by at
@@ -79,6 +90,7 @@ def results(cfg, sim, stages, context, wall) -> dict:
         "compressive_strength_eq9_Pa": _prediction(model.compressive_strength_prediction(stretch.phi_init)),
         # the same with windows merged up to a 10 % change of phi (T19 Fig. 3 right)
         "tensile_strength_coarse_Pa": float(pc[kk]) if kk >= 0 else math.nan,
+        "ratio_coarse_to_eq33": float(pc[kk]) / pred if kk >= 0 and pred is not None else None,
         "phi_at_peak_coarse_over_phi_init": float(phic[kk] / stretch.phi_init) if kk >= 0 else math.nan,
         "coarse_window_steps": int(kc * window),
         "window_steps": window,

@@ -125,11 +125,18 @@ def _add_options(sp):
 
 
 def _check_outputs(args, checkpoint=False):
-    """Refuse unwritable outputs before the first step (a finished run is never lost at the end)."""
+    """Refuse bad resource flags, unwritable outputs, an output that is another output or an input, and an
+    existing result (without --overwrite), all before the first step (issue 29)."""
     import os
 
-    from ..preflight import check_output_path
+    from ..preflight import InputError, check_distinct_paths, check_output_path, check_overwrite
+    from ..validate import check_resources
 
+    check_resources(threads=getattr(args, "threads", None), checkpoint_every=getattr(args, "checkpoint_every", None),
+                    window=getattr(args, "window", None), relax_steps=getattr(args, "relax_steps", None))
+    if getattr(args, "predict_only", False) and not getattr(args, "accuracy", None):
+        raise InputError("--predict-only predicts from an accuracy preset: give --accuracy {draft,standard,paper} "
+                         "with it (without it the full run would start)")
     check_output_path(args.out, what="--out")
     if checkpoint:
         check_output_path(args.out + ".ckpt", what="--out (checkpoint)")
@@ -137,6 +144,42 @@ def _check_outputs(args, checkpoint=False):
         check_output_path(args.json, what="--json")
     if getattr(args, "states", None):
         check_output_path(os.path.join(args.states, "state_phi0.h5"), what="--states")
+    base = os.path.splitext(args.out)[0]
+    outputs = {"--out": args.out, "--out's checkpoint": args.out + ".ckpt", "--out's lock": args.out + ".lock",
+               "--json": getattr(args, "json", None)}
+    plots = ("_pressure.png",) if getattr(args, "states", None) is not None or hasattr(args, "targets") else (
+        "_stress.png", "_dissipation.png")
+    outputs.update({f"--out's plot {base + p!r}": base + p for p in plots})
+    if getattr(args, "states", None):
+        from .pipeline import state_path
+
+        for phi in getattr(args, "targets", None) or ():
+            outputs[f"--states (phi = {phi:g})"] = state_path(args.states, phi)
+    check_distinct_paths(outputs, {"--config": getattr(args, "config", None),
+                                   "--initial-state": getattr(args, "initial_state", None)})
+    resuming = checkpoint and not getattr(args, "fresh", False) and os.path.exists(args.out + ".ckpt")
+    if not resuming and getattr(args, "seeds", None) is None:
+        over = getattr(args, "overwrite", False)
+        check_overwrite(args.out, "--out", over)
+        check_overwrite(getattr(args, "json", None), "--json", over)
+        for what, path in outputs.items():
+            if what.startswith("--states"):
+                check_overwrite(path, what, over)
+
+
+def _locked_run(args, run):
+    """``run()`` holding ``<out>.lock`` (a second writer of the same --out is refused), after removing the
+    temporary files an interrupted run left next to --out."""
+    import sys
+
+    from ..atomic import clean_stale_temporaries, output_lock
+
+    with output_lock(args.out, "--out"):
+        removed = clean_stale_temporaries(args.out)
+        if removed:
+            print(f"removed {len(removed)} temporary file(s) an interrupted run left: "
+                  f"{', '.join(p.name for p in removed)}", file=sys.stderr, flush=True)
+        return run()
 
 
 # T19 tested Eq. 33's independence of xi_crit over xi_crit / r0 = 2 A / 0.1 um to 32 A / 0.1 um (their Fig. 8)
@@ -180,11 +223,16 @@ def _cmd_tensile(args):
         announce(cfg, calibrate_now=not args.no_calibration)
         if args.predict_only:
             return 0
+    if args.seeds is not None:  # an ensemble of seeds (protocol/ensemble.py)
+        from .ensemble import run_from_cli
+
+        return run_from_cli(args, cfg)
     print(f"stretching at v_b = {cfg.resolved_boundary_speed():.4g} m/s = "
           f"{cfg.resolved_boundary_speed() / cfg.sound_speed():.3g} c_s,eff(phi_init = {cfg.phi_init:g}) = "
           f"{cfg.sound_speed():.4g} m/s ({'given' if cfg.boundary_speed is not None else 'default ratio'})",
           flush=True)
-    res = run_tensile(cfg, out=args.out, checkpoint_every=args.checkpoint_every, resume=not args.fresh)
+    res = _locked_run(args, lambda: run_tensile(cfg, out=args.out, checkpoint_every=args.checkpoint_every,
+                                                resume=not args.fresh))
     pred = res["eq33_prediction_Pa"]  # None: the law has no Eq. 33 (no ratio is printed)
     qs = "quasi-static" if res["quasi_static"] else "NOT QUASI-STATIC (quasi_static: false)"
     vbr = res.get("boundary_speed_over_breaking_speed")
@@ -210,8 +258,9 @@ def _cmd_tensile(args):
     print(f"{res['steps']} steps, {res['particle_steps']:.3g} particle-steps, {res['wall_time_s']:.1f} s; "
           f"wrote {args.out} and {', '.join(res.get('plots', []))}")
     if args.json:
-        with open(args.json, "w") as fh:
-            json.dump({k: v for k, v in res.items() if k != "plots"}, fh, indent=2)
+        from ..atomic import atomic_write_json
+
+        atomic_write_json(args.json, {k: v for k, v in res.items() if k != "plots"}, indent=2)
     return 0
 
 
@@ -222,8 +271,11 @@ def _cmd_compress(args):
     cfg = _config(args)
     targets = args.targets or [cfg.phi_init]
     cfg = cfg.__class__(**{**__import__("attrs").asdict(cfg), "phi_init": max(targets)})
-    res = run_compress(cfg, targets, out=args.out, states_dir=args.states, checkpoint_every=args.checkpoint_every,
-                       resume=not args.fresh)
+    from ..validate import check_physics
+
+    check_physics(cfg)  # the model's validity before BCCA and the kernel build
+    res = _locked_run(args, lambda: run_compress(cfg, targets, out=args.out, states_dir=args.states,
+                                                 checkpoint_every=args.checkpoint_every, resume=not args.fresh))
     r = res["records"]
     print(f"{'phi':>10} {'P [Pa]':>12}")
     for phi, p in zip(r["filling_factor"], r["pressure"]):
@@ -251,12 +303,16 @@ def register(sub):
     sp.add_argument("--checkpoint-every", type=int, default=None, help="checkpoint interval [steps]")
     sp.add_argument("--fresh", action="store_true", help="ignore an existing checkpoint")
     sp.add_argument("--json", help="also write the results as JSON")
+    sp.add_argument("--overwrite", action="store_true", help="replace an existing --out / --json (refused without)")
     sp.add_argument("--accuracy", type=_preset_name, default=None, metavar="{draft,standard,paper}",
                     help="accuracy preset: dt, v_b, N, windows and compression cap from docs/accuracy.md (flags and "
                     "--config keys override it); prints the predicted wall time and P_max band first")
     sp.add_argument("--predict-only", action="store_true", help="with --accuracy: print the prediction and stop")
     sp.add_argument("--no-calibration", action="store_true",
                     help="with --accuracy: predict from the study's speed, without timing this machine first")
+    from .ensemble import add_arguments
+
+    add_arguments(sp)  # --seeds, --workers, --precision, --max-seeds, --dask, --pair
     sp.set_defaults(func=_cmd_tensile)
     sp = sub.add_parser("compress", help="static compression only: P(phi) with Eq. 9")
     _add_options(sp)
@@ -266,4 +322,5 @@ def register(sub):
     sp.add_argument("--checkpoint-every", type=int, default=None,
                     help="checkpoint interval [steps]; rerunning the same command resumes from OUT.ckpt")
     sp.add_argument("--fresh", action="store_true", help="ignore an existing checkpoint")
+    sp.add_argument("--overwrite", action="store_true", help="replace an existing --out (refused without)")
     sp.set_defaults(func=_cmd_compress)

@@ -18,7 +18,7 @@ import os
 import subprocess
 
 from ..atomic import atomic_write_json as _atomic_json, atomic_write_text
-from .grid import config_keys, state_hash
+from .grid import config_keys, realization_key, state_hash
 
 def _clean(v):
     return None if isinstance(v, float) and not math.isfinite(v) else v
@@ -134,7 +134,7 @@ def _sortable(v):
     return (2, 0.0, str(v))
 
 
-def collect_rows(out, grids=None, all_runs=False, curves=False) -> list[dict]:
+def collect_rows(out, grids=None, all_runs=False, curves=False, dedup=True) -> list[dict]:
     """Rows of settings, seed, results, provenance and status (ok, failed or pending), sorted by settings.
     The table holds scalars only; ``curves`` adds each run's ``stress_curve`` (P_x against phi) where its
     result file has one (runs of a version before it have none)."""
@@ -163,8 +163,36 @@ def collect_rows(out, grids=None, all_runs=False, curves=False) -> list[dict]:
         else:
             row["error"] = f"{err.get('stage', '')}: {err['error']}"
         row.update({k: src.get(k) for k in ("version", "commit", "finished")})
+        row["kernel_version"] = src.get("kernel_version", "k1")  # records before issue 24 ran the first kernel
+        try:
+            row["realization"] = realization_key(settings)
+        except (ValueError, TypeError):  # settings today's code cannot resolve (a plugin not installed)
+            row["realization"] = None
         rows.append(row)
     rows.sort(key=lambda r: ([_sortable(r.get(k)) for k in keys], r["hash"]))
+    return mark_duplicates(rows) if dedup else rows
+
+
+def mark_duplicates(rows) -> list[dict]:
+    """One realization counted once: of the finished rows that share a ``realization`` key (the same seed
+    and settings, differing only in the stop rule, e.g. a record of the rule before issue 8 beside its
+    rerun), one stays "ok" and the others get status "duplicate" and ``duplicate_of``. The one kept runs
+    today's default stop rule, else the longest stretch (its maximum covers the earlier stop's).
+    ``collect_rows(..., dedup=False)`` keeps them all (a deliberate stop-rule comparison)."""
+    from ..protocol.tensile import TensileConfig
+
+    default = {k: getattr(TensileConfig(), k) for k in ("stop_phi_change",)}
+    by = {}
+    for r in rows:
+        if r.get("status") == "ok" and r.get("realization"):
+            by.setdefault((r["realization"], r.get("kernel_version")), []).append(r)
+    for group in by.values():
+        if len(group) < 2:
+            continue
+        group.sort(key=lambda r: (all(r.get(k) == v for k, v in default.items()), r.get("steps") or 0,
+                                  str(r.get("finished") or "")), reverse=True)
+        for r in group[1:]:
+            r["status"], r["duplicate_of"] = "duplicate", group[0]["hash"]
     return rows
 
 
@@ -216,12 +244,97 @@ def write_table(out, rows) -> tuple[str, str]:
 
 
 def collect(out, grids=None, all_runs=False):
-    """Collect and write the table; returns (rows, csv path, json path)."""
+    """Collect and write the table (``table.csv``, ``table.json``) and the parameter points
+    (``points.csv``, ``points.json``: ``points``); returns (rows, csv path, json path)."""
     out = os.path.abspath(out)
     if not os.path.isdir(os.path.join(out, "runs")):
         raise ValueError(f"{out} is not a sweep directory (no runs/ folder)")
     rows = collect_rows(out, grids, all_runs)
-    return (rows, *write_table(out, rows))
+    paths = write_table(out, rows)
+    write_points(out, points(rows))
+    return (rows, *paths)
+
+
+# the per-point statistics: (column, value of a row) for the pinned estimator, then the other one
+def _ratio(key):
+    def f(r):
+        from .fits import eq33_denominator
+
+        p = r.get(key)
+        return p / (0.12 * eq33_denominator(r)) if isinstance(p, (int, float)) and math.isfinite(p) else None
+    return f
+
+
+POINT_STATS = (("ratio_to_eq33", _ratio("tensile_strength_coarse_Pa")),
+               ("phi_at_peak_over_phi_init", lambda r: r.get("phi_at_peak_coarse_over_phi_init")),
+               ("tensile_strength_Pa", lambda r: r.get("tensile_strength_coarse_Pa")),
+               ("ratio_to_eq33_fine", _ratio("tensile_strength_Pa")),
+               ("phi_at_peak_fine_over_phi_init", lambda r: r.get("phi_at_peak_over_phi_init")))
+_POINT_SKIP = ("seed", "threads", "initial_state", "frames")
+
+
+class KernelMixError(ValueError):
+    """Rows of one parameter point made by two kernel versions (two formulations: two different draws)."""
+
+
+def point_key(row) -> tuple:
+    return tuple((k, json.dumps(row.get(k), sort_keys=True)) for k in config_keys() if k not in _POINT_SKIP)
+
+
+def check_kernels(rows, where="") -> str:
+    """The one kernel version of ``rows``; KernelMixError naming them when there are two."""
+    vs = sorted({r.get("kernel_version") or "k1" for r in rows})
+    if len(vs) > 1:
+        raise KernelMixError(f"{where or 'these runs'} mix kernel versions {vs}: not pooled (rerun the older "
+                             "runs, or select one version with --where kernel_version=...)")
+    return vs[0] if vs else None
+
+
+def points(rows) -> list[dict]:
+    """One entry per parameter point (every setting but the seed) of the finished rows: its settings,
+    seeds, seed count and, per statistic of ``POINT_STATS`` (P_max / Eq. 33, phi_peak / phi_init and
+    P_max on the pinned estimator, the ratio and phi on the fine one as ``*_fine``), the mean, s.d. and
+    95 % CI (Student-t over the seeds, ``stats.summary``). A point mixing kernel versions carries
+    ``error`` and no statistics."""
+    from ..protocol.analysis import ESTIMATOR
+    from .stats import T_METHOD, summary
+
+    by = {}
+    for r in rows:
+        if r.get("status", "ok") == "ok":
+            by.setdefault(point_key(r), []).append(r)
+    out = []
+    for key, rs in by.items():
+        p = {k: json.loads(v) for k, v in key}
+        p.update(seeds=sorted(r.get("seed") for r in rs), n_seeds=len({r.get("seed") for r in rs}),
+                 estimator=ESTIMATOR, ci_method=T_METHOD)
+        try:
+            p["kernel_version"] = check_kernels(rs, "this point")
+        except KernelMixError as exc:
+            p["error"] = str(exc)
+            out.append(p)
+            continue
+        for name, f in POINT_STATS:
+            s = summary([f(r) for r in rs])
+            p.update({f"{name}_mean": s["mean"], f"{name}_sd": s["sd"], f"{name}_ci95_lo": s["ci"][0],
+                      f"{name}_ci95_hi": s["ci"][1]})
+        out.append(p)
+    return out
+
+
+def write_points(out, pts) -> tuple[str, str]:
+    cols = list(dict.fromkeys(k for p in pts for k in p if k != "seeds")) + ["seeds"]
+    full = [{c: _clean(p.get(c)) if c != "seeds" else " ".join(map(str, p.get("seeds", []))) for c in cols}
+            for p in pts]
+    jpath, cpath = os.path.join(out, "points.json"), os.path.join(out, "points.csv")
+    atomic_write_json(jpath, full)
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
+    w.writeheader()
+    for p in full:
+        w.writerow({c: "" if v is None else v for c, v in p.items()})
+    atomic_write_text(cpath, buf.getvalue())
+    return cpath, jpath
 
 
 def load_table(path) -> list[dict]:

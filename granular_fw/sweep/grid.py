@@ -205,10 +205,45 @@ def run_settings(partial: dict, where: str = "run") -> dict:
             cfg = TensileConfig.from_mapping({**partial, "threads": 1})
     except (ValueError, TypeError) as exc:
         raise GridError(f"{where}: settings {partial}: {exc}") from None
-    d = attrs.asdict(cfg)
+    d = _material_defaults(attrs.asdict(cfg))
     # keys added after sweeps had run (the contact law) count only when set otherwise: the runs of the
     # default law keep their names
     return {k: v for k, v in d.items() if k not in NOT_HASHED and not (k in LATE_KEYS and v == LATE_KEYS[k])}
+
+
+#: material properties a run may leave at None (the material's value); written out, they name the same run
+MATERIAL_DEFAULT_KEYS = ("surface_energy", "critical_rolling_displacement")
+#: settings that only decide when the stretch ends after its peak: two runs of one state that differ in
+#: them alone read the same stress windows up to the earlier stop (the stretch is deterministic)
+STOP_KEYS = ("stop_phi_change",)
+
+
+def _material_defaults(d: dict) -> dict:
+    """``d`` with gamma and xi_crit that equal the material's own value set to None (the default written
+    out hashes as the default; no committed run names one, so no run is renamed)."""
+    from ..materials import material
+
+    try:
+        mat = material(d.get("material") or "ice")
+    except ValueError:
+        return d
+    return {k: (None if k in MATERIAL_DEFAULT_KEYS and v is not None and float(v) == float(getattr(mat, k)) else v)
+            for k, v in d.items()}
+
+
+def normalised_settings(settings: dict) -> dict:
+    """The settings of a stored record (any version) as a run of today names them: keys it lacks are
+    those added later, at the value that reproduces the runs before them (``LATE_KEYS``); then resolved
+    like a grid's run. ``run_hash(normalised_settings(rec["settings"]))`` is the record's file name."""
+    full = {**{k: v for k, v in LATE_KEYS.items() if k not in settings}, **settings}
+    return run_settings({k: v for k, v in full.items() if k not in NOT_HASHED})
+
+
+def realization_key(settings: dict) -> str:
+    """16 hex digits naming one realization: the normalised settings without ``STOP_KEYS``. Records that
+    share it and measured the same P_max are one measurement (``collect`` counts it once)."""
+    s = normalised_settings(settings)
+    return _digest({k: v for k, v in s.items() if k not in STOP_KEYS})
 
 
 def _digest(d: dict) -> str:

@@ -375,7 +375,10 @@ def run_sweep(grids, out, workers=None, dask=None, h5md=False, checkpoint_every=
     checkpoint_every = int(checkpoint_every or grid.checkpoint_every or 100_000)
     for sub in ("runs", "states", "work", "logs"):
         os.makedirs(os.path.join(out, sub), exist_ok=True)
-    meta = {"version": package_version(), "commit": code_commit()}
+    from ..engine import KERNEL_VERSION
+
+    # every record names the kernel formulation that made it (collect and fit never pool two)
+    meta = {"version": package_version(), "commit": code_commit(), "kernel_version": KERNEL_VERSION}
     with _lock(out):
         for pat in ("runs/.tmp-*", "work/.*.tmp", "work/.ckpt-*", "states/*/.ckpt-*", "states/*/.*.tmp",
                     "states/*/.tmp-*"):
