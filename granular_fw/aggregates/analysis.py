@@ -1,13 +1,14 @@
 """Structure analysis of aggregates and contact networks.
 
-* radius of gyration, R_g^2 = <|x - x_cm|^2> over monomer centres (model_spec E);
+* radius of gyration, R_g^2 = <|x - x_cm|^2> over monomer centres (model_spec E); for unequal monomers
+  mass-weighted, R_g^2 = sum m_i |x_i - x_cm|^2 / sum m_i with m_i ~ r_i^3 (one density);
 * fractal dimension D and prefactor k0 of N = k0 (R_g/r0)^D, fitted as ln N = ln k0 + D <ln(R_g/r0)>_N, i.e.
   ln N regressed on the mean of ln(R_g/r0) over all clusters of size N (Mukai et al. 1992; Okuzumi et al. 2009).
   Regressing one point per cluster with R_g on the abscissa would put the scatter of R_g into the slope and
   bias D low (the issue quotes 1.74 against 1.89-1.94);
 * N(r < r_in), the number of monomers within r_in of a monomer averaged over all monomers, periodic images
   included when a box is given (Tatsuuma et al. 2019, Eq. 32 and Fig. 10);
-* coordination numbers and their distribution;
+* coordination numbers and their distribution; geometric contacts d_ij <= r_i + r_j + tolerance;
 * percolation of a periodic contact network by image shifts (model_spec F.6), in percolation.py and
   re-exported here.
 """
@@ -42,6 +43,7 @@ __all__ = [
     "power_law_slope",
     "coordination_numbers",
     "coordination_distribution",
+    "contact_pairs",
     "minimum_image_shifts",
     "network_images",
     "spanning_axes",
@@ -57,21 +59,39 @@ ArrayLike = Union[np.ndarray, Sequence]
 # --------------------------------------------------------------------------------------------------------------
 
 
-def radius_of_gyration(positions: ArrayLike) -> float:
-    """R_g = sqrt(<|x - x_cm|^2>) of the monomer centres (same unit as ``positions``)."""
+def _masses(radii, n: int) -> Optional[np.ndarray]:
+    """Relative masses r_i^3 (None for equal monomers)."""
+    if radii is None:
+        return None
+    r = np.asarray(radii, dtype=np.float64).ravel()
+    if r.shape != (n,) or not (np.all(np.isfinite(r)) and np.all(r > 0)):
+        raise ValueError(f"radii must be N = {n} finite lengths > 0, got shape {r.shape}")
+    return r * r * r
+
+
+def radius_of_gyration(positions: ArrayLike, radii: Optional[ArrayLike] = None) -> float:
+    """R_g = sqrt(<|x - x_cm|^2>) of the monomer centres (same unit as ``positions``); with ``radii`` the
+    mass-weighted R_g^2 = sum m_i |x_i - x_cm|^2 / sum m_i, m_i ~ r_i^3, x_cm the centre of mass."""
     x = np.asarray(positions, dtype=np.float64)
-    d = x - x.mean(axis=0)
-    return float(np.sqrt(np.einsum("ij,ij->", d, d) / len(x)))
+    w = _masses(radii, len(x))
+    if w is None:
+        d = x - x.mean(axis=0)
+        return float(np.sqrt(np.einsum("ij,ij->", d, d) / len(x)))
+    d = x - (w[:, None] * x).sum(axis=0) / w.sum()
+    return float(np.sqrt(np.einsum("i,ij,ij->", w, d, d) / w.sum()))
 
 
-def subcluster_radii_of_gyration(positions: ArrayLike, sizes: Optional[Iterable[int]] = None) -> Dict[int, np.ndarray]:
-    """R_g of every aligned block of ``m`` monomers, for each ``m`` in ``sizes`` (powers of two).
+def subcluster_radii_of_gyration(positions: ArrayLike, sizes: Optional[Iterable[int]] = None,
+                                 radii: Optional[ArrayLike] = None) -> Dict[int, np.ndarray]:
+    """R_g of every aligned block of ``m`` monomers, for each ``m`` in ``sizes`` (powers of two); with
+    ``radii`` mass-weighted as :func:`radius_of_gyration`.
 
     For a BCCA from :func:`generate_bcca` the aligned blocks of 2**l monomers are exactly the level-l
     sub-clusters, each an independent BCCA of 2**l monomers, so this yields the whole hierarchy at once.
     Default sizes: 2, 4, ..., N.
     """
     x = np.asarray(positions, dtype=np.float64)
+    w = _masses(radii, len(x))
     n = len(x)
     if n < 1 or n & (n - 1):
         raise ValueError(f"sub-cluster levels need N = 2**k monomers, got N={n}")
@@ -83,18 +103,25 @@ def subcluster_radii_of_gyration(positions: ArrayLike, sizes: Optional[Iterable[
         if m < 1 or m > n or m & (m - 1):
             raise ValueError(f"sub-cluster size must be a power of two in [1, {n}], got {m}")
         b = x.reshape(n // m, m, 3)
-        d = b - b.mean(axis=1, keepdims=True)
-        out[m] = np.sqrt(np.einsum("bij,bij->b", d, d) / m)
+        if w is None:
+            d = b - b.mean(axis=1, keepdims=True)
+            out[m] = np.sqrt(np.einsum("bij,bij->b", d, d) / m)
+        else:
+            wb = w.reshape(n // m, m)
+            ws = wb.sum(axis=1)
+            d = b - (np.einsum("bi,bij->bj", wb, b) / ws[:, None])[:, None, :]
+            out[m] = np.sqrt(np.einsum("bi,bij,bij->b", wb, d, d) / ws)
     return out
 
 
 def cluster_size_samples(agg: Aggregate, hierarchy: bool = True) -> Dict[int, np.ndarray]:
     """ln(R_g/r0) samples by cluster size N: the whole aggregate, plus every sub-cluster when the
-    aggregate is hierarchical (BCCA order) and ``hierarchy`` is true."""
+    aggregate is hierarchical (BCCA order) and ``hierarchy`` is true. Unequal monomers: the mass-weighted
+    R_g over the median radius r0, N the number of monomers."""
     if hierarchy and agg.hierarchical:
-        rg = subcluster_radii_of_gyration(agg.positions)
+        rg = subcluster_radii_of_gyration(agg.positions, radii=agg.radii)
     else:
-        rg = {agg.n: np.array([radius_of_gyration(agg.positions)])}
+        rg = {agg.n: np.array([radius_of_gyration(agg.positions, agg.radii)])}
     return {m: np.log(v / agg.radius) for m, v in rg.items()}
 
 
@@ -251,22 +278,32 @@ def fractal_fit(
 
 
 def mass_radius_dimension(
-    positions: ArrayLike, radius: float, r_min: Optional[float] = None, r_max: Optional[float] = None
+    positions: ArrayLike, radius: float, r_min: Optional[float] = None, r_max: Optional[float] = None,
+    radii: Optional[ArrayLike] = None,
 ) -> Tuple[float, float]:
     """Mass-radius dimension around the centre of mass: slope of ln N(<r) against ln r.
 
     N(<r) counts monomer centres within r of the centre of mass; the fit runs over r in [r_min, r_max],
     default [4 r0, R_g]. Returns (D, prefactor) with N(<r) = prefactor (r/r0)^D. Used for aggregates
-    without a stored hierarchy (e.g. BPCA), where the sub-cluster method does not apply.
+    without a stored hierarchy (e.g. BPCA), where the sub-cluster method does not apply. With ``radii``,
+    N(<r) is the mass within r in units of the mean monomer mass, sum_{|x_i - x_cm| < r} r_i^3 / <r^3>,
+    around the centre of mass, and R_g is mass-weighted.
     """
     x = np.asarray(positions, dtype=np.float64)
-    d = np.sort(np.linalg.norm(x - x.mean(axis=0), axis=1)) / radius
+    w = _masses(radii, len(x))
+    centre = x.mean(axis=0) if w is None else (w[:, None] * x).sum(axis=0) / w.sum()
+    dist = np.linalg.norm(x - centre, axis=1) / radius
+    order = np.argsort(dist)
+    d = dist[order]
     lo = 4.0 if r_min is None else r_min / radius
-    hi = radius_of_gyration(x) / radius if r_max is None else r_max / radius
+    hi = radius_of_gyration(x, radii) / radius if r_max is None else r_max / radius
     if not hi > lo:
         raise ValueError(f"mass-radius range is empty: r_min = {lo} r0, r_max = {hi} r0")
     r = np.geomspace(lo, hi, 16)
     counts = np.searchsorted(d, r, side="left").astype(np.float64)
+    if w is not None:
+        cum = np.concatenate([[0.0], np.cumsum(w[order] / w.mean())])
+        counts = cum[counts.astype(np.int64)]
     ok = counts > 0
     if ok.sum() < 2:
         raise ValueError("too few monomers inside the mass-radius range")
@@ -280,24 +317,32 @@ def mass_radius_dimension(
 
 
 def neighbour_counts(
-    positions: ArrayLike, r_in: ArrayLike, box_lengths: Optional[ArrayLike] = None, max_points: int = 50_000_000
+    positions: ArrayLike, r_in: ArrayLike, box_lengths: Optional[ArrayLike] = None, max_points: int = 50_000_000,
+    radii: Optional[ArrayLike] = None,
 ) -> np.ndarray:
     """Mean number of monomers with centre distance < r_in around a monomer, for each r_in.
 
     N(r < r_in) = (1/N) sum_i #{j, image k : |x_j + k L - x_i| < r_in}, the monomer i itself included
     (so N -> 1 for r_in -> 0+). With ``box_lengths`` (3,) (np.inf = open axis), all periodic images within
     r_in count, as in Tatsuuma et al. 2019 Sec. 3.4: a dual-tree pair count (scipy cKDTree) between the monomers
-    and enough tiled images, ceil(r_in/L) per side.
+    and enough tiled images, ceil(r_in/L) per side. With ``radii`` each neighbour j counts with its mass in
+    units of the mean monomer mass, r_j^3 / <r^3> (so still N -> 1 for r_in -> 0+, and N(r < r_in) is the
+    mass around a monomer as T19 Eq. 32 means it).
     """
     from scipy.spatial import cKDTree
 
     x = np.asarray(positions, dtype=np.float64)
     r = np.atleast_1d(np.asarray(r_in, dtype=np.float64))
     n = len(x)
+    w = _masses(radii, n)
+    if w is not None:
+        w = w / w.mean()
     # strict '<': cKDTree counts d <= r
     rq = np.nextafter(r, 0.0)
     if box_lengths is None:
         tree = cKDTree(x)
+        if w is not None:
+            return np.asarray(tree.count_neighbors(tree, rq, weights=(None, w)), dtype=np.float64) / n
         return tree.count_neighbors(tree, rq).astype(np.float64) / n
     box = _box_array(box_lengths)
     periodic = np.isfinite(box)
@@ -310,6 +355,9 @@ def neighbour_counts(
         np.meshgrid(*[np.arange(-k, k + 1) for k in reach], indexing="ij"), axis=-1
     ).reshape(-1, 3) * np.where(periodic, box, 0.0)
     tiled = (xw[None, :, :] + shifts[:, None, :]).reshape(-1, 3)
+    if w is not None:
+        wt = np.tile(w, len(shifts))
+        return np.asarray(cKDTree(xw).count_neighbors(cKDTree(tiled), rq, weights=(None, wt)), dtype=np.float64) / n
     return cKDTree(xw).count_neighbors(cKDTree(tiled), rq).astype(np.float64) / n
 
 
@@ -332,6 +380,23 @@ def coordination_numbers(n: int, contacts: ArrayLike) -> np.ndarray:
     """Number of contacts of each of the ``n`` monomers."""
     c = np.asarray(contacts, dtype=np.int64).reshape(-1, 2)
     return np.bincount(c.ravel(), minlength=n)
+
+
+def contact_pairs(
+    positions: ArrayLike, radii: ArrayLike, box_lengths: Optional[ArrayLike] = None, tolerance: float = 0.0
+) -> np.ndarray:
+    """(M, 2) pairs i < j in contact: centre distance d_ij <= r_i + r_j + ``tolerance`` (m), minimum image
+    in a periodic box (``box_lengths`` (3,), inf = open axis). Feed to :func:`coordination_numbers`."""
+    from .io import geometric_contacts
+
+    r = np.asarray(radii, dtype=np.float64).ravel()
+    x = np.asarray(positions, dtype=np.float64)
+    if r.shape != (len(x),) or not (np.all(np.isfinite(r)) and np.all(r > 0)):
+        raise ValueError(f"radii must be N = {len(x)} finite lengths > 0, got shape {r.shape}")
+    if not (math.isfinite(tolerance) and tolerance >= 0):
+        raise ValueError(f"tolerance must be a finite length >= 0 m, got {tolerance!r}")
+    r_ref = float(r.max())
+    return geometric_contacts(x, r_ref, box_lengths, 2.0 * r_ref + tolerance, radii=r)
 
 
 def coordination_distribution(n: int, contacts: ArrayLike) -> Tuple[np.ndarray, np.ndarray]:

@@ -30,7 +30,12 @@ def _add_generator(sub, name: str, helptext: str) -> None:
     p = sub.add_parser(name, help=helptext, description=helptext)
     p.add_argument("--n", type=int, required=True, help="number of monomers" + (" (a power of two)" if name == "bcca" else ""))
     p.add_argument("--seed", type=int, default=None, help="seed of numpy.random.default_rng (default: fresh, recorded in the file)")
-    p.add_argument("--radius", default="0.1um", help="monomer radius, e.g. 0.1um, 100nm, 1e-7 (metres); default 0.1um")
+    p.add_argument("--radius", default=None, help="monomer radius (the median with --radius-sigma), e.g. 0.1um, 100nm, "
+                   "1e-7 (metres); default 0.1um, or the median of --radii-file")
+    p.add_argument("--radius-sigma", type=float, default=0.0,
+                   help="sigma of ln r: log-normal monomer radii of median --radius (default 0: equal monomers)")
+    p.add_argument("--radii-file", default=None,
+                   help="text file of monomer radii, one per line (metres, or e.g. 2.3um); exactly --n of them")
     p.add_argument("--material", default=None, help="material name stored as metadata (e.g. ice, silicate)")
     p.add_argument("--out", "-o", default=None, help=f"output H5MD file (default {name}_N<n>_seed<seed>.h5)")
     p.set_defaults(func=_cmd_generate, method=name)
@@ -45,15 +50,36 @@ def _cmd_generate(args) -> int:
     try:
         # the output is checked before the (possibly long) generation, not after it
         check_output_path(args.out if args.out else f"{args.method}_N{args.n}.h5", what="--out")
-        radius = parse_length(args.radius)
+        radii = None
+        if args.radii_file:
+            from .radii import read_radii_file
+
+            radii = read_radii_file(args.radii_file, n=args.n)
+        radius = parse_length(args.radius) if args.radius is not None else (None if radii is not None else 1e-7)
         gen = generate_bcca if args.method == "bcca" else generate_bpca
-        agg = gen(args.n, radius, seed=args.seed, material=args.material)
+        agg = gen(args.n, radius, seed=args.seed, material=args.material, radius_sigma=args.radius_sigma,
+                  radii=radii)
     except (ValueError, TypeError) as exc:
         return _fail(args.method, exc)
     out = Path(args.out) if args.out else Path(f"{args.method}_N{agg.n}_seed{agg.seed}.h5")
     write_h5md(agg, out)
     print(f"wrote {out}: {agg.method.upper()} N = {agg.n}, r0 = {agg.radius:.4g} m, seed {agg.seed}, {len(agg.contacts)} contacts")
+    if agg.polydisperse:
+        print(_radii_line(agg))
     return 0
+
+
+def _radii_line(agg) -> str:
+    """The radius range and the candidate mean radii of docs/polydisperse.md."""
+    from .radii import mean_radii
+
+    mr = mean_radii(agg.radii, agg.contacts if len(agg.contacts) else None)
+    line = (f"radii {agg.radii.min():.4g} ... {agg.radii.max():.4g} m (median {np.median(agg.radii):.4g}, "
+            f"sigma of ln r {np.std(np.log(agg.radii), ddof=1):.3g}); <r> = {mr.number_mean:.4g}, "
+            f"<r^2>/<r> = {mr.r2_over_r1:.4g}, <r^3>/<r^2> = {mr.r3_over_r2:.4g}, 1/<1/r> = {mr.harmonic:.4g} m")
+    if math.isfinite(mr.contact_reduced):
+        line += f", contacts' <R> = {mr.contact_reduced:.4g} m (2<R> = {2 * mr.contact_reduced:.4g} m)"
+    return line
 
 
 def _auto_n_min(n: int) -> int:
@@ -83,7 +109,7 @@ def _cmd_analyze(args) -> int:
         return _fail("analyze", exc)
     box = info["box"]
     r0 = agg.radius
-    rg = radius_of_gyration(agg.positions)
+    rg = radius_of_gyration(agg.positions, agg.radii)
     print(
         f"{args.path}: {agg.method.upper()}, N = {agg.n} monomers, r0 = {r0:.4g} m"
         + (f", seed {agg.seed}" if agg.seed is not None else "")
@@ -91,10 +117,19 @@ def _cmd_analyze(args) -> int:
     )
     if info["n_frames"] > 1 or info["simulation"]:
         print(_frame_line(info))
+    if agg.polydisperse:
+        print(_radii_line(agg) + "; r0 below is the median")
     if box is not None and np.all(np.isfinite(box)):
-        phi = filling_factor(agg.n, r0, float(np.prod(box)))
-        print(f"filling factor phi = N (4/3) pi r0^3 / V = {phi:.5g}")
-    print(f"R_g = {rg:.5g} m = {rg / r0:.4g} r0   (R_c = sqrt(5/3) R_g = {math.sqrt(5 / 3) * rg / r0:.4g} r0)")
+        if agg.polydisperse:
+            from .radii import filling_factor_of
+
+            phi = filling_factor_of(agg.radii, float(np.prod(box)))
+            print(f"filling factor phi = sum (4/3) pi r_i^3 / V = {phi:.5g}")
+        else:
+            phi = filling_factor(agg.n, r0, float(np.prod(box)))
+            print(f"filling factor phi = N (4/3) pi r0^3 / V = {phi:.5g}")
+    mw = " (mass-weighted, m ~ r^3)" if agg.polydisperse else ""
+    print(f"R_g = {rg:.5g} m = {rg / r0:.4g} r0{mw}   (R_c = sqrt(5/3) R_g = {math.sqrt(5 / 3) * rg / r0:.4g} r0)")
 
     if agg.hierarchical:
         n_min = args.n_min or _auto_n_min(agg.n)
@@ -113,7 +148,7 @@ def _cmd_analyze(args) -> int:
             print(f"D: n/a ({exc})")
     else:
         try:
-            D, _ = mass_radius_dimension(agg.positions, r0)
+            D, _ = mass_radius_dimension(agg.positions, r0, radii=agg.radii)
             k0 = agg.n / (rg / r0) ** D
             print(
                 f"D = {D:.3f}, k0 = N (R_g/r0)^-D = {k0:.3f}   from the mass-radius relation N(<r) around the centre "
@@ -125,7 +160,8 @@ def _cmd_analyze(args) -> int:
     z, frac = coordination_distribution(agg.n, agg.contacts)
     mean_z = 2.0 * len(agg.contacts) / agg.n
     tree = f" (tree: 2(N-1)/N = {2 * (agg.n - 1) / agg.n:.6g})" if len(agg.contacts) == agg.n - 1 else ""
-    how = {"geometric": " (geometric: centre distance <= 2 r0 + delta_c; the file stores no contact list)",
+    how = {"geometric": (" (geometric: centre distance <= r_i + r_j + delta_c" if agg.polydisperse else
+                         " (geometric: centre distance <= 2 r0 + delta_c") + "; the file stores no contact list)",
            "stored": "", "none": ""}[info["contacts"]]
     print(
         f"coordination{how}: mean {mean_z:.6g}{tree}, {len(agg.contacts)} contacts; "
@@ -138,7 +174,8 @@ def _cmd_analyze(args) -> int:
     r_max = args.r_max if args.r_max else (0.5 * np.min(box[np.isfinite(box)]) / r0 if box is not None and np.isfinite(box).any() else 2.0 * rg / r0)
     r_max = max(r_max, 2.0 * SLOPE_RANGE[1])
     r = np.geomspace(1.0, r_max, 40)
-    counts = neighbour_counts(agg.positions / r0, r, None if box is None else box / r0)
+    counts = neighbour_counts(agg.positions / r0, r, None if box is None else box / r0,
+                              radii=None if agg.radii is None else agg.radii / r0)
     plot_neighbour_counts(r, counts, plot, label=f"{agg.method.upper()} N = {agg.n}", title=f"N(r < r_in), {Path(args.path).name}")
     slope = power_law_slope(r, counts, *SLOPE_RANGE)
     print(f"N(r < r_in): slope {slope:.3f} over r_in = {SLOPE_RANGE[0]:g} ... {SLOPE_RANGE[1]:g} r0; plot written to {plot}")

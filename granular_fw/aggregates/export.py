@@ -3,7 +3,8 @@
 contacts as lines).
 
 ``box_lengths`` (3,) in metres marks a periodic box centred on the origin (as the simulation wraps
-positions into [-L/2, L/2)); an axis with ``inf`` is open and gets the bounding box padded by r0. In VTP
+positions into [-L/2, L/2)); an axis with ``inf`` is open and gets the bounding box padded by the largest
+radius. Every format carries each monomer's own radius (``Aggregate.monomer_radii``). In VTP
 and VTKHDF a contact whose minimum image crosses a periodic face is left out of the lines (it would
 otherwise be drawn across the whole box).
 
@@ -97,7 +98,8 @@ def write_extxyz(
     """
     s = _per_metre(unit)
     x = agg.positions * s
-    lo_hi = _bounds(agg.positions, agg.radius, box_lengths) * s
+    rad = agg.monomer_radii
+    lo_hi = _bounds(agg.positions, float(rad.max()), box_lengths) * s
     lat = np.diag(lo_hi[:, 1] - lo_hi[:, 0])
     pbc = " ".join("T" if p else "F" for p in _periodic(box_lengths))
     lattice = " ".join(f"{v:.17g}" for v in lat.ravel())
@@ -117,7 +119,7 @@ def write_extxyz(
     buf.write(f"{agg.n}\n{header}\n")
     table = np.empty(agg.n, dtype=[("x", "f8"), ("y", "f8"), ("z", "f8"), ("r", "f8"), ("i", "i8")])
     table["x"], table["y"], table["z"] = x[:, 0], x[:, 1], x[:, 2]
-    table["r"] = agg.radius * s
+    table["r"] = rad * s
     table["i"] = np.arange(1, agg.n + 1)
     np.savetxt(buf, table, fmt=f"{species} %.17g %.17g %.17g %.17g %d")
     return _write_text(path, buf.getvalue())
@@ -126,11 +128,12 @@ def write_extxyz(
 def write_lammps_dump(agg: Aggregate, path, unit: str = "nm", timestep: int = 0, box_lengths=None) -> Path:
     """LAMMPS text dump, one frame: ``ITEM: ATOMS id type x y z radius`` (ids from 1, type 1).
 
-    Bounds are the bounding box padded by r0 with ``ff`` (open) flags, or the periodic box with ``pp``.
+    Bounds are the bounding box padded by the largest radius with ``ff`` (open) flags, or the periodic box with ``pp``.
     OVITO maps the ``radius`` column to particle radius.
     """
     s = _per_metre(unit)
-    lo_hi = _bounds(agg.positions, agg.radius, box_lengths) * s
+    rad = agg.monomer_radii
+    lo_hi = _bounds(agg.positions, float(rad.max()), box_lengths) * s
     flags = " ".join("pp" if p else "ff" for p in _periodic(box_lengths))
     buf = _io.StringIO()
     buf.write(f"ITEM: TIMESTEP\n{int(timestep)}\nITEM: NUMBER OF ATOMS\n{agg.n}\n")
@@ -143,7 +146,7 @@ def write_lammps_dump(agg: Aggregate, path, unit: str = "nm", timestep: int = 0,
     table["t"] = 1
     x = agg.positions * s
     table["x"], table["y"], table["z"] = x[:, 0], x[:, 1], x[:, 2]
-    table["r"] = agg.radius * s
+    table["r"] = rad * s
     np.savetxt(buf, table, fmt="%d %d %.17g %.17g %.17g %.17g")
     return _write_text(path, buf.getvalue())
 
@@ -171,7 +174,7 @@ def write_vtp(agg: Aggregate, path, unit: str = "nm", box_lengths=None) -> Path:
         "<PolyData>\n",
         f'<Piece NumberOfPoints="{n}" NumberOfVerts="{n}" NumberOfLines="{m}" NumberOfStrips="0" NumberOfPolys="0">\n',
         '<PointData Scalars="radius">\n',
-        _vtk_array(np.full(n, agg.radius * s), "radius", "Float64"),
+        _vtk_array(agg.monomer_radii * s, "radius", "Float64"),
         _vtk_array(np.arange(n), "id", "Int64", fmt="%d"),
         "</PointData>\n",
         "<CellData>\n",
@@ -233,7 +236,7 @@ def write_vtkhdf(agg: Aggregate, path, unit: str = "nm", box_lengths=None, times
                 g.create_dataset("Offsets", data=offsets.astype(np.int64))
                 g.create_dataset("Connectivity", data=conn.astype(np.int64))
             pd = root.create_group("PointData")
-            pd.create_dataset("radius", data=np.full(n, agg.radius * s)).attrs["unit"] = unit
+            pd.create_dataset("radius", data=agg.monomer_radii * s).attrs["unit"] = unit
             pd.create_dataset("id", data=np.arange(n, dtype=np.int64)).attrs["unit"] = ""
             cd = root.create_group("CellData")
             cd.create_dataset("kind", data=np.concatenate([np.zeros(n, np.int64), np.ones(m, np.int64)])).attrs["unit"] = ""

@@ -11,9 +11,11 @@ accepts only Angstrom / nm / pm / fm)::
     /particles/all/position/value  (1, N, 3) float64, unit "nm"
     /particles/all/position/step   (1,) int64, unit ""
     /particles/all/position/time   (1,) float64, unit "ps" (as the simulation output's H5MDWriter)
-    /particles/all/radius          (N,) float64, unit "nm" (time independent)
+    /particles/all/radius          (N,) float64, unit "nm" (time independent): each monomer's own radius
+                                   (nm as the positions; readers convert any unit attribute)
     /connectivity/contacts         (M, 2) int64, unit "", attrs particles_group = "/particles/all"
-    /parameters                attrs radius_m, seed, n, method, material
+    /parameters                attrs radius_m (r0, or the median for unequal monomers), seed, n, method,
+                               material, polydisperse (0/1)
 
 Every dataset carries a ``unit`` attribute ("" for dimensionless).
 
@@ -157,7 +159,7 @@ def write_h5md(agg: Aggregate, path, author: Optional[str] = None, box_lengths=N
             v.attrs["unit"] = "nm"
             posg.create_dataset("step", data=np.zeros(1, dtype=np.int64)).attrs["unit"] = ""
             posg.create_dataset("time", data=np.zeros(1)).attrs["unit"] = "ps"
-            r = part.create_dataset("radius", data=np.full(agg.n, agg.radius * nm))
+            r = part.create_dataset("radius", data=np.asarray(agg.monomer_radii, dtype=np.float64) * nm)
             r.attrs["unit"] = "nm"
 
             con = f.create_group("connectivity")
@@ -171,6 +173,7 @@ def write_h5md(agg: Aggregate, path, author: Optional[str] = None, box_lengths=N
             par.attrs["n"] = int(agg.n)
             par.attrs["method"] = agg.method
             par.attrs["material"] = agg.material or ""
+            par.attrs["polydisperse"] = np.int8(agg.polydisperse)
     return path
 
 
@@ -248,9 +251,26 @@ def _radius(f, par, path) -> float:
                      f"radius_m, {', '.join(_RADIUS_KEYS)})")
 
 
-def geometric_contacts(positions, radius: float, box_lengths=None, reach: Optional[float] = None) -> np.ndarray:
+def _radii(f, n: int) -> Optional[np.ndarray]:
+    """Per-particle radii [m] from /particles/all/radius when they differ, else None (equal monomers)."""
+    if "particles/all/radius" not in f:
+        return None
+    rds = f["particles/all/radius"]
+    values = to_metres(np.asarray(rds[()], dtype=np.float64).ravel(), _unit_of(rds))
+    if values.shape != (n,) or np.all(values == values[0]):
+        return None
+    return values
+
+
+def geometric_contacts(positions, radius: float, box_lengths=None, reach: Optional[float] = None,
+                       radii=None) -> np.ndarray:
     """(M, 2) pairs i < j whose centres lie within ``reach`` (default 2 r0 (1 + 1e-6)), minimum image in a
-    periodic box (``box_lengths`` (3,), inf = open axis). For files that store no contact list."""
+    periodic box (``box_lengths`` (3,), inf = open axis). For files that store no contact list.
+
+    With per-particle ``radii`` (N,) the contact test is d_ij <= r_i + r_j + (reach - 2 r0): the same
+    tolerance beyond touching as for equal spheres of ``radius``."""
+    if radii is not None:
+        return _geometric_contacts_radii(positions, radius, box_lengths, reach, radii)
     from scipy.spatial import cKDTree
 
     x = np.asarray(positions, dtype=np.float64)
@@ -270,6 +290,22 @@ def geometric_contacts(positions, radius: float, box_lengths=None, reach: Option
     return np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
 
 
+def _geometric_contacts_radii(positions, radius, box_lengths, reach, radii) -> np.ndarray:
+    r = np.asarray(radii, dtype=np.float64).ravel()
+    tol = 2.0 * radius * 1e-6 if reach is None else float(reach) - 2.0 * radius
+    cand = geometric_contacts(positions, float(r.max()), box_lengths, 2.0 * float(r.max()) + tol)
+    if len(cand) == 0:
+        return cand
+    x = np.asarray(positions, dtype=np.float64)
+    d = x[cand[:, 1]] - x[cand[:, 0]]
+    if box_lengths is not None:
+        box = np.asarray(box_lengths, dtype=np.float64)
+        per = np.isfinite(box)
+        d[:, per] -= box[per] * np.rint(d[:, per] / box[per])
+    keep = np.linalg.norm(d, axis=1) <= r[cand[:, 0]] + r[cand[:, 1]] + tol
+    return cand[keep]
+
+
 def _time_seconds(ds, k) -> float:
     unit = _unit_of(ds) if "unit" in ds.attrs else "s"
     return float(ds[k]) * _TIME_UNITS.get(unit, 1.0)
@@ -286,7 +322,9 @@ def read_h5md_frame(path, frame: int = -1, contacts: str = "auto"):
     ``contacts="auto"`` derives them geometrically for simulation output (centre distance <= 2 r0 +
     delta_c from the parameters, else 2 r0) and leaves them empty for other files; ``"none"`` never does.
     The radius comes from /parameters radius_m, /particles/all/radius, or (older simulation files)
-    the parameters config.radius, material.radius or derived.r0.
+    the parameters config.radius, material.radius or derived.r0. Unequal values in /particles/all/radius
+    become ``aggregate.radii`` (and the geometric contacts then use r_i + r_j + delta_c, delta_c being the
+    file's one derived.delta_c).
     """
     from ..preflight import InputError
 
@@ -308,6 +346,9 @@ def read_h5md_frame(path, frame: int = -1, contacts: str = "auto"):
         par = dict(pg.attrs) if pg is not None else {}
         simulation = "particles/all/velocity" in f and "method" not in par
         radius = _radius(f, par, path)
+        radii = _radii(f, pos.shape[0])
+        if radii is not None and "radius_m" not in par:
+            radius = float(np.median(radii))  # the reference radius of unequal monomers
         box = _box(f, k, step)
         source = "none"
         cg = f.get("connectivity/contacts")
@@ -326,7 +367,7 @@ def read_h5md_frame(path, frame: int = -1, contacts: str = "auto"):
         if source == "none" and contacts == "auto" and simulation:
             dc = par.get("derived.delta_c")
             reach = 2.0 * radius + float(dc) if dc is not None else None
-            con, source = geometric_contacts(pos, radius, box, reach), "geometric"
+            con, source = geometric_contacts(pos, radius, box, reach, radii), "geometric"
         stage = None
         if "observables/stage/value" in f:
             og = f["observables/stage"]
@@ -351,7 +392,8 @@ def read_h5md_frame(path, frame: int = -1, contacts: str = "auto"):
             break
     material = _s(par.get("material", par.get("config.material", par.get("material.name"))), "") or None
     method = _s(par.get("method"), "simulation" if simulation else "unknown")
-    agg = Aggregate(positions=pos, radius=radius, contacts=con, seed=seed, method=method, material=material)
+    agg = Aggregate(positions=pos, radius=radius, contacts=con, seed=seed, method=method, material=material,
+                    radii=radii)
     info = {"frame": k, "n_frames": n_frames, "step": step, "time_s": time_s, "box": box, "stage": stage,
             "simulation": simulation, "contacts": source}
     return agg, info

@@ -60,11 +60,12 @@ def view_rotation(positions: np.ndarray, view: str = "principal") -> np.ndarray:
 
 @njit(cache=True)
 def _zbuffer(px, py, pz, rad, width, height):
-    """Depth and normal buffers of spheres given in pixel units (x right, y down, z toward viewer)."""
+    """Depth and normal buffers of spheres given in pixel units (x right, y down, z toward viewer); ``rad``
+    holds each sphere's radius in pixels."""
     depth = np.full((height, width), -np.inf)
     nrm = np.zeros((height, width, 3))
     for s in range(len(px)):
-        r = rad
+        r = rad[s]
         x0 = max(int(math.floor(px[s] - r)), 0)
         x1 = min(int(math.ceil(px[s] + r)), width - 1)
         y0 = max(int(math.floor(py[s] - r)), 0)
@@ -126,8 +127,10 @@ def render_aggregate(
     rot = view_rotation(agg.positions, view)
     x = (agg.positions - agg.positions.mean(axis=0)) @ rot.T  # screen coordinates, metres
     r0 = agg.radius
-    lo = x[:, :2].min(axis=0) - 4.0 * r0
-    hi = x[:, :2].max(axis=0) + 4.0 * r0
+    rad = np.asarray(agg.monomer_radii, dtype=np.float64)
+    pad = 4.0 * max(r0, float(rad.max()))
+    lo = x[:, :2].min(axis=0) - pad
+    hi = x[:, :2].max(axis=0) + pad
     span = hi - lo
     scale = supersample * size_px / span.max()  # pixels per metre
     w = max(int(math.ceil(span[0] * scale)), 1)
@@ -137,7 +140,8 @@ def render_aggregate(
     pz = x[:, 2] * scale
     order = np.argsort(pz)  # far to near: fewer buffer overwrites
     depth, nrm = _zbuffer(
-        np.ascontiguousarray(px[order]), np.ascontiguousarray(py[order]), np.ascontiguousarray(pz[order]), r0 * scale, w, h
+        np.ascontiguousarray(px[order]), np.ascontiguousarray(py[order]), np.ascontiguousarray(pz[order]),
+        np.ascontiguousarray(rad[order] * scale), w, h
     )
     img = _shade(depth, nrm, color, background)
     if supersample > 1:

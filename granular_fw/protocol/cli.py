@@ -14,7 +14,10 @@ OPTIONS = [
      "or e.g. dmt_mindlin (the granular-fw-dmt plugin)"),
     ("--model-option", "model_options", "keyvalue", "a field of the contact law, KEY=VALUE (repeatable), "
      "e.g. friction_coefficient=0.5 for dmt_mindlin"),
-    ("--radius", "radius", "length", "monomer radius, e.g. 0.1um"),
+    ("--radius", "radius", "length", "monomer radius, e.g. 0.1um (the median with --radius-sigma)"),
+    ("--radius-sigma", "radius_sigma", float, "sigma of ln r: log-normal monomer radii of median --radius "
+     "(default 0: equal monomers)"),
+    ("--radii-file", "radii_file", str, "text file of monomer radii, one per line (m, or e.g. 2.3um); exactly --n"),
     ("--gamma", "surface_energy", float, "surface energy [J m^-2]"),
     ("--xi-crit", "critical_rolling_displacement", "length", "critical rolling displacement, e.g. 8A or 0.8nm"),
     ("--k-n", "damping_coefficient", float, "normal damping coefficient k_n (T19 Eq. 5)"),

@@ -18,7 +18,8 @@ from .scene import COMPRESSION_STARTS
 
 #: keys added after runs were named by their digest: left out of it at these defaults, so a checkpoint of an
 #: older run of the same settings still resumes
-LATE_KEYS = {"contact_model": "jkr_dt", "model_options": {}, "spanning_speed_ratio": None, "stop_phi_change": None}
+LATE_KEYS = {"contact_model": "jkr_dt", "model_options": {}, "spanning_speed_ratio": None, "stop_phi_change": None,
+             "radius_sigma": 0.0, "radii_file": None}
 
 
 def _in(lo, hi, what, unit="", open_lo=True):
@@ -54,6 +55,10 @@ class TensileConfig:
     # the law's own fields other than material and k_n, e.g. {"friction_coefficient": 0.5} for dmt_mindlin
     model_options: dict = attrs.field(factory=dict, converter=dict, hash=False)
     radius: float = attrs.field(default=0.1e-6, converter=float, validator=_in(0, 1e-3, "monomer radius r0", "m"))
+    # unequal monomers (issue 26): log-normal radii, sigma of ln r at median ``radius`` (0: equal monomers), or
+    # a text file of radii (one per line, m); the BCCA draws / reads them (protocol/scene.py)
+    radius_sigma: float = attrs.field(default=0.0, converter=float)
+    radii_file: str | None = attrs.field(default=None)
     surface_energy: float | None = None
     critical_rolling_displacement: float | None = None
     # k_n of T19 Eq. 5: a field of JKR-DT; a law without it takes its own damping (model_options)
@@ -99,6 +104,21 @@ class TensileConfig:
     @contact_model.validator
     def _cm(self, attribute, value):
         contact_model_class(value)
+
+    @radius_sigma.validator
+    def _rs(self, attribute, value):
+        from ..aggregates.radii import check_radius_sigma
+
+        check_radius_sigma(value)
+        if value > 0 and self.radii_file:
+            raise ValueError("give radius_sigma (log-normal radii) or radii_file, not both")
+
+    @radii_file.validator
+    def _rf(self, attribute, value):
+        if value is not None:  # read now: a bad file is refused before anything runs
+            from ..aggregates.radii import read_radii_file
+
+            read_radii_file(value, n=self.n)
 
     @compression_start.validator
     def _cs(self, attribute, value):
