@@ -60,3 +60,63 @@ def atomic_h5(path, write) -> None:
     with atomic_path(os.fspath(path)) as tmp:
         with h5py.File(tmp, "w") as h:
             write(h)
+
+
+class OutputLocked(OSError):
+    """Another process writes the same output (its lock file is held)."""
+
+
+@contextlib.contextmanager
+def output_lock(path, what: str = "--out") -> Iterator[Path]:
+    """Hold an exclusive lock on ``<path>.lock`` for the block (``fcntl.flock``: the kernel releases it
+    when the process dies, even by kill -9, so a lock is never stale). A second writer of the same output
+    is refused with :class:`~granular_fw.preflight.InputError` naming the holder's pid, instead of both
+    reporting success and the last rename winning."""
+    import fcntl
+
+    from .preflight import InputError
+
+    lock = Path(os.fspath(path) + ".lock")
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            try:
+                holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "?"
+            except OSError:
+                holder = "?"
+            raise InputError(f"{what} {os.fspath(path)!r} is being written by another process (pid {holder}, lock "
+                             f"{str(lock)!r}); wait for it to finish or give another path") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        try:
+            yield lock
+        finally:
+            with contextlib.suppress(OSError):
+                os.unlink(lock)
+    finally:
+        os.close(fd)  # releases the flock
+
+
+def stale_temporaries(path) -> list[Path]:
+    """The temporary files :func:`atomic_path` (and ``preflight.check_output_path``'s probe) leave next to
+    ``path`` when the process is killed mid-write: ``.<name>.*.tmp`` and ``.<name>.*.probe``, which covers
+    ``<name>.ckpt``'s too."""
+    path = Path(os.fspath(path))
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        return []
+    return sorted(p for pat in (f".{path.name}.*.tmp", f".{path.name}.*.probe") for p in folder.glob(pat) if p.is_file())
+
+
+def clean_stale_temporaries(path) -> list[Path]:
+    """Remove :func:`stale_temporaries` (call it while holding :func:`output_lock`: no live writer then);
+    returns what was removed."""
+    removed = []
+    for p in stale_temporaries(path):
+        with contextlib.suppress(OSError):
+            p.unlink()
+            removed.append(p)
+    return removed

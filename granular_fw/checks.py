@@ -62,6 +62,7 @@ __all__ = [
     "deep_overlap_limit",
     "close_pairs",
     "check_model_validity",
+    "xi_crit_range",
     "check_impact_speed",
     "check_initial_velocities",
     "check_boundary_speed",
@@ -82,6 +83,10 @@ ADHESION_STEP_LIMIT = 1.0
 DEFAULT_COORDINATION = 6
 #: pairs named in an error message
 MAX_NAMED = 10
+#: the smallest xi_crit / r0 the rolling law resolves: the rolling displacement is R times a sum of unit
+#: vectors, each rotated every step, so its round-off walks as eps sqrt(steps) R ~ 7e-13 R over 1e7 steps;
+#: 1e-9 r0 keeps that below 1e-3 of the yield displacement
+XI_MIN_OVER_R0 = 1e-9
 
 
 class ModelValidityWarning(UserWarning):
@@ -125,7 +130,9 @@ def check_model_validity(model, strain_limit=STRAIN_LIMIT) -> dict:
     the monomer and pairs pass through each other (measured: a pair at r0 = 10 nm, gamma = 1 J/m^2,
     E = 1e8 Pa, where delta0 = 7.5 R, ends with its ledger open by 0.6). Warned
     (ModelValidityWarning): delta0 > ``strain_limit`` * R, outside small-strain contact mechanics at
-    rest. The presets are far inside: ice delta0 = 0.020 R, silicate 5.5e-4 R. Non-JKR models pass.
+    rest. The presets are far inside: ice delta0 = 0.020 R, silicate 5.5e-4 R. Refused too: xi_crit outside
+    :func:`xi_crit_range` (``--xi-crit 1`` -- one metre -- gave P_max = -67 Pa reported as a result). Non-JKR
+    models pass.
     """
     c = _jkr(model)
     if c is None:
@@ -141,6 +148,7 @@ def check_model_validity(model, strain_limit=STRAIN_LIMIT) -> dict:
             f"(R = r0/2; contact radius a0 = {c.a0 / R:.3g} R): the contact is larger than the monomer and "
             f"JKR does not apply. Need delta0 < R, i.e. 9 pi gamma / (E* R) < 3^1.5 (larger r0 or E, smaller gamma)"
         )
+    _check_rolling_displacement(c, what)
     if c.delta0 > strain_limit * R:
         warnings.warn(
             f"{what}: the JKR equilibrium overlap delta0 = {c.delta0 / R:.3g} R exceeds the small-strain "
@@ -148,6 +156,29 @@ def check_model_validity(model, strain_limit=STRAIN_LIMIT) -> dict:
             ModelValidityWarning, stacklevel=2,
         )
     return info
+
+
+def xi_crit_range(c) -> tuple[float, float]:
+    """(lowest, highest) critical rolling displacement xi_crit [m] of the constants ``c``: from
+    ``XI_MIN_OVER_R0`` r0 (round-off) to, exclusive, the equilibrium contact radius a0 (Dominik & Tielens
+    1995: the contact rolls irreversibly once its leading edge has moved by xi_crit, a displacement within the
+    contact area; one larger than the contact radius would move the whole contact before it yields, outside
+    the law's picture of an edge that re-forms). T19 studied 2-32 A at r0 = 0.1 um (ice: a0 = 124 A)."""
+    return XI_MIN_OVER_R0 * c.r0, c.a0
+
+
+def _check_rolling_displacement(c, what):
+    xi = getattr(c, "xi_roll_crit", None)
+    if xi is None or not hasattr(c, "a0"):
+        return
+    lo, hi = xi_crit_range(c)
+    if not (lo <= xi < hi):
+        raise ValueError(
+            f"{what}: critical_rolling_displacement xi_crit (--xi-crit) = {xi:.3g} m = {xi / c.a0:.3g} a0 is outside "
+            f"its range [{lo:.3g}, {hi:.3g}) m for this material: from {XI_MIN_OVER_R0:g} r0 (below it the rolling "
+            f"yield is lost in round-off) to the contact radius a0 = {c.a0:.3g} m (a rolling displacement larger "
+            f"than the contact has no meaning in the Dominik-Tielens law); T19 studies 2-32 A at r0 = 0.1 um"
+        )
 
 
 def check_impact_speed(model, relative_speed, dt=None, strain_limit=STRAIN_LIMIT) -> dict:

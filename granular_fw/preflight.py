@@ -28,6 +28,8 @@ __all__ = [
     "InputError",
     "check_output_path",
     "check_input_file",
+    "check_distinct_paths",
+    "check_overwrite",
     "load_toml",
     "check_h5_file",
     "dataset_checksum",
@@ -112,6 +114,43 @@ def check_output_path(path, what: str = "--out", min_free_bytes: int = 0) -> Pat
             except OSError:
                 pass
     return p
+
+
+def _same(a, b) -> bool:
+    """Whether two paths name one file: equal after resolving links and '..', or the same inode."""
+    if os.path.realpath(os.path.abspath(a)) == os.path.realpath(os.path.abspath(b)):
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def check_distinct_paths(outputs: dict, inputs: dict | None = None) -> None:
+    """Refuse an output that is another output or an input (issue 29: ``--out run.h5md --json run.h5md``
+    left a JSON where the H5MD file was). ``outputs`` and ``inputs``: {what: path}, None entries skipped.
+    Compared after resolving links, so ``./a/../run.h5`` and a hard link count as the same file."""
+    outs = [(w, os.fspath(p)) for w, p in outputs.items() if p]
+    ins = [(w, os.fspath(p)) for w, p in (inputs or {}).items() if p]
+    for i, (wa, a) in enumerate(outs):
+        for wb, b in outs[i + 1:]:
+            if _same(a, b):
+                raise InputError(f"{wa} {a!r} and {wb} {b!r} are the same file; give each output its own path")
+        for wb, b in ins:
+            if _same(a, b):
+                raise InputError(f"{wa} {a!r} is also the input {wb} {b!r}; writing it would destroy the input: "
+                                 "give the output another path")
+
+
+def check_overwrite(path, what: str = "--out", overwrite: bool = False) -> None:
+    """Refuse an existing file at ``path`` unless ``overwrite`` (the ``--overwrite`` flag)."""
+    if path and os.path.lexists(path) and not overwrite:
+        import time
+
+        st = os.stat(path) if os.path.exists(path) else None
+        when = f", {st.st_size} bytes, written {time.strftime('%Y-%m-%d %H:%M', time.localtime(st.st_mtime))}" if st else ""
+        raise InputError(f"{what} {_name(path)} exists already{when}; give --overwrite to replace it, or another "
+                         f"path")
 
 
 def check_input_file(path, what: str) -> Path:

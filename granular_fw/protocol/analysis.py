@@ -58,14 +58,38 @@ def _prediction(value):
     return None if value is None else float(value)
 
 
+class MeasurementFailed(ValueError):
+    """The run ended without a tensile strength (no counted window); a user-facing outcome, not a bug."""
+
+
+def measurement_failure(pmax, pmax_coarse, series) -> str | None:
+    """Why a stretch measured no tensile strength, or None when it did (issue 29): a P_max that is not
+    finite or not positive (the network carried no tension: P_x < 0 is compression), or a stress that never
+    rose above its value in the stretch's first window (it only fell: no peak was resolved). ``series``: P_x
+    [Pa] of the stretch's full windows in order."""
+    for name, value in (("P_max", pmax), ("P_max (windows of <= 10 % phi change)", pmax_coarse)):
+        if not math.isfinite(value):
+            return f"{name} = {value} is not finite"
+        if value <= 0.0:
+            return (f"{name} = {value:.4g} Pa is not positive: the network carried no tension (P_x < 0 is "
+                    f"compression)")
+    series = np.asarray(series, float)
+    if len(series) >= 2 and not np.max(series[1:]) > series[0]:
+        return (f"the tensile stress never rose above its value at the start of the stretch ({series[0]:.4g} Pa; "
+                f"largest later {np.max(series[1:]):.4g} Pa): no peak was resolved")
+    return None
+
+
 def results(cfg, sim, stages, context, wall) -> dict:
-    """The results of a finished run (the stretch is ``stages[-1]``, its windows in ``context["virial"]``)."""
+    """The results of a finished run (the stretch is ``stages[-1]``, its windows in ``context["virial"]``).
+    A failed measurement (:func:`measurement_failure`) carries ``measurement_failed: True`` and its
+    ``failure_reason``; its numbers are no tensile strength."""
     stretch = stages[-1]
     idx = max(context["stage_steps"])
     r, full, counting = stretch_series(context["virial"], context, stretch)
     if not counting.any():
-        raise RuntimeError(f"the stretch ended ({stretch.stop_reason}) before any full stress window below "
-                           f"{stretch.transient_phi_ratio} phi_init: no tensile strength measured")
+        raise MeasurementFailed(f"the stretch ended ({stretch.stop_reason}) before any full stress window below "
+                                f"{stretch.transient_phi_ratio} phi_init: no tensile strength measured")
     px = r["tensile_stress"][counting]
     phi = r["filling_factor"][counting]
     k = int(np.argmax(px))
@@ -79,7 +103,11 @@ def results(cfg, sim, stages, context, wall) -> dict:
     window = int(stretch.grid)
     comp = next((s for s in stages if isinstance(s, Compress)), None)
     relax = next((s for s in stages if isinstance(s, Relax)), None)
+    failure = measurement_failure(pmax, float(pc[kk]) if kk >= 0 else math.nan, r["tensile_stress"][full])
     return {
+        # issue 29: a negative or non-finite P_max, or a stress that never rose, is no tensile strength
+        "measurement_failed": failure is not None,
+        "failure_reason": failure,
         "phi_init": float(stretch.phi_init),
         "tensile_strength_Pa": pmax,
         "phi_at_peak": float(phi[k]),

@@ -236,6 +236,14 @@ def _cmd_tensile(args):
           flush=True)
     res = _locked_run(args, lambda: run_tensile(cfg, out=args.out, checkpoint_every=args.checkpoint_every,
                                                 resume=not args.fresh))
+    if res.get("measurement_failed"):  # issue 29: never printed as a tensile strength
+        from ..atomic import atomic_write_json
+        from .analysis import MeasurementFailed
+
+        if args.json:
+            atomic_write_json(args.json, {k: v for k, v in res.items() if k != "plots"}, indent=2)
+        raise MeasurementFailed(f"no tensile strength measured: {res['failure_reason']}. The run is kept in "
+                                f"{args.out}{' and ' + args.json if args.json else ''} with measurement_failed: true")
     pred = res["eq33_prediction_Pa"]  # None: the law has no Eq. 33 (no ratio is printed)
     qs = "quasi-static" if res["quasi_static"] else "NOT QUASI-STATIC (quasi_static: false)"
     vbr = res.get("boundary_speed_over_breaking_speed")

@@ -14,6 +14,7 @@ import math
 import attrs
 
 from ..materials import material as _material
+from ..validate import check_mapping, check_physics, check_resources, strict_bool
 from .scene import COMPRESSION_STARTS
 
 #: keys added after runs were named by their digest: left out of it at these defaults, so a checkpoint of an
@@ -71,7 +72,8 @@ class TensileConfig:
     boundary_speed: float | None = attrs.field(
         default=None, converter=attrs.converters.optional(float), validator=attrs.validators.optional(_in(0, 100, "v_b", "m/s")))
     boundary_speed_ratio: float = attrs.field(default=0.2, converter=float, validator=_in(0, 1, "v_b / c_s,eff"))
-    allow_dynamic: bool = attrs.field(default=False, converter=bool)  # permit v_b >= c_s,eff
+    # permit v_b >= c_s,eff; strictly a boolean: bool("false") is True (issue 29)
+    allow_dynamic: bool = attrs.field(default=False, converter=strict_bool)
     compression_rate: float = attrs.field(default=1e-4, converter=float, validator=_in(0, 1e-2, "C_v"))
     # the compression face speed stays below max_speed_ratio x c_s,eff(phi) at the current phi
     max_speed_ratio: float = attrs.field(default=1.0, converter=float, validator=_in(0, 10, "beta"))
@@ -96,6 +98,10 @@ class TensileConfig:
     threads: int | None = None
     frames: int = 20
     initial_state: str | None = None  # a compressed state from ``run_compress(..., states_dir=...)``
+
+    def __attrs_pre_init__(self, **kwargs):
+        # every key against its annotated type, whatever the source (granular_fw/validate.py)
+        check_mapping(kwargs, type(self), where=f"{type(self).__name__}")
 
     @material.validator
     def _m(self, attribute, value):
@@ -177,10 +183,9 @@ class TensileConfig:
         from .stages import check_boundary_speed
 
         phi = self.phi_init if phi_init is None else phi_init
-        if self.relax_steps is not None and not (isinstance(self.relax_steps, int) and self.relax_steps >= 0):
-            raise ValueError(f"relax_steps must be an integer >= 0 (or None for auto), got {self.relax_steps!r}")
-        if self.window is not None and not (isinstance(self.window, int) and self.window >= 1):
-            raise ValueError(f"window must be an integer >= 1 [steps] (or None for auto), got {self.window!r}")
+        # resources and the model's own validity before any build or prediction (granular_fw/validate.py)
+        check_resources(threads=self.threads, window=self.window, relax_steps=self.relax_steps)
+        check_physics(self)
         return check_boundary_speed(self.resolved_boundary_speed(phi), self.sound_speed(phi), phi, self.allow_dynamic)
 
     def box_edge(self, phi_init: float | None = None) -> float:
@@ -200,12 +205,11 @@ class TensileConfig:
         from ..preflight import load_toml
 
         data = load_toml(path, what="--config")
+        data = check_mapping(data, cls, where=f"--config {path}")
         return cls.from_mapping({**data, **{k: v for k, v in overrides.items() if v is not None}})
 
     @classmethod
-    def from_mapping(cls, data):
-        names = {a.name for a in attrs.fields(cls)}
-        unknown = sorted(set(data) - names)
-        if unknown:
-            raise ValueError(f"unknown configuration key(s) {unknown}; allowed: {sorted(names)}")
-        return cls(**data)
+    def from_mapping(cls, data, where: str = ""):
+        """A config from a mapping (TOML, grid, flags): unknown keys and wrong types are refused naming the
+        key and ``where``; lengths may be strings ('0.1um', '8A')."""
+        return cls(**check_mapping(dict(data), cls, where=where))

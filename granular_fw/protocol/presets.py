@@ -168,7 +168,10 @@ def config_from(name, toml_path=None, given=None) -> AccuracyConfig:
     if toml_path:
         from ..preflight import load_toml
 
-        data = dict(load_toml(toml_path, what="--config"))
+        from ..validate import check_mapping
+
+        # types checked here, where the file is known (issue 29)
+        data = check_mapping(dict(load_toml(toml_path, what="--config")), AccuracyConfig, where=f"--config {toml_path}")
     return config(name, **{**data, **(given or {})})
 
 
@@ -205,17 +208,25 @@ def start_filling_factor(cfg) -> float:
 def compression_steps(cfg, phi_start: float, grid: int = 100) -> int:
     """Steps of the Compress stage from ``phi_start`` to phi_init: dlnL/dt = -min(C_v/t_c,
     2 beta c_s,eff(phi)/L), the rate re-set every ``grid`` steps as the stage does."""
+    from ..validate import MAX_STEPS, check_steps
+
     model = cfg.model()
     dt = model.default_dt()
     v0 = cfg.n * 4.0 / 3.0 * math.pi * cfg.radius**3
     phi, steps = float(phi_start), 0
+    inputs = (f"compression_rate = {cfg.compression_rate:g}, dt = {dt:.3g} s = {dt / model.collision_time():.3g} t_c, "
+              f"phi {phi_start:.3g} -> {cfg.phi_init:g}, max_speed_ratio = {cfg.max_speed_ratio:g}, "
+              f"r0 = {cfg.radius:.3g} m, gamma = {cfg.surface_energy}, n = {cfg.n}")
+    if phi < cfg.phi_init:  # the fastest the law allows, C_v / t_c, bounds the steps from below
+        check_steps(math.log(cfg.phi_init / phi) / (3.0 * cfg.compression_rate / model.collision_time() * dt),
+                    "the compression (at its fastest rate, C_v / t_c)", inputs)
     while phi < cfg.phi_init:
         beta = Compress.speed_ratio_at(phi, cfg.n, cfg.max_speed_ratio, cfg.spanning_speed_ratio)
         rate = Compress.strain_rate_law(model, phi, (v0 / phi) ** (1.0 / 3.0), cfg.compression_rate, beta)
         phi *= math.exp(3.0 * rate * grid * dt)
         steps += grid
-        if steps > 10**10:
-            break
+        if steps > MAX_STEPS:  # every loop has a bound: an absurd prediction is an error naming its inputs
+            check_steps(steps, f"the compression (reached phi = {phi:.3g} of {cfg.phi_init:g})", inputs)
     return steps
 
 
