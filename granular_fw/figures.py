@@ -14,8 +14,9 @@ file for the curves of one run:
 * ``67p``   the monomer radius that gives 67P's tensile strength (3-200 Pa at phi = 0.20, silicate,
   gamma = 20 mJ m^-2; T19 section 4.3) with our fitted C and its interval.
 
-Every line drawn is computed here from ``granular_fw.physics``; points are seed means with the seed
-standard deviation.
+Every line drawn is computed here from ``granular_fw.physics``; points are seed means of the pinned
+estimator (``tensile_strength_coarse_Pa``, T19 section 2.5; ``protocol.analysis.ESTIMATOR``) with their
+95 % confidence interval (Student-t over the seeds, ``ci_half``) as the error bar.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from collections import defaultdict
 
 import numpy as np
 
-COARSE = "tensile_strength_coarse_Pa"
+COARSE = "tensile_strength_coarse_Pa"  # the pinned estimator (protocol.analysis.ESTIMATOR)
 RUN_FIGURES = ("fig3", "fig9", "fig10")
 
 
@@ -77,10 +78,20 @@ def seed_means(rows, key, value=lambda r: r[COARSE], where=None):
     return dict(sorted(out.items()))
 
 
+def ci_half(stat) -> float:
+    """The 95 % CI half-width of a seed mean from (mean, s.d., n): t(0.975, n-1) s.d. / sqrt(n) (Student-t
+    over the seeds, ``sweep.stats``); 0 for one seed (no scatter known: no bar drawn)."""
+    from .sweep.stats import t_quantile
+
+    _, sd, n = stat[:3]
+    return float(t_quantile(0.975, n - 1) * sd / math.sqrt(n)) if n > 1 else 0.0
+
+
 def _errorbar(ax, stats, scale=1.0, **kw):
+    """Seed means with their 95 % confidence interval as the error bar."""
     x = np.array(list(stats)) * scale
     m = np.array([s[0] for s in stats.values()])
-    e = np.array([s[1] for s in stats.values()])
+    e = np.array([ci_half(s) for s in stats.values()])
     ax.errorbar(x, m, yerr=e, fmt="o", capsize=3, **kw)
     return x, m
 
@@ -203,7 +214,7 @@ def fig4(rows, ax_set):
             axes[col].set_title(label, fontsize=8)
         st = seed_means(sel, key, value=lambda r: r[COARSE] / _eq33(r))
         if st:
-            _errorbar(ax, st, scale, label="simulation (seed mean, std)")
+            _errorbar(ax, st, scale, label="simulation (seed mean, 95 % CI)")
         auto = [r["boundary_speed"] for r in sel if r.get("_boundary_speed_auto")] if key == "boundary_speed" else []
         if auto and st.get(auto[0]):
             # the paired comparison the fitted slope uses: each seed's P_max over its own at "auto",
@@ -212,7 +223,7 @@ def fig4(rows, ax_set):
             if pr:
                 base = st[auto[0]][0]
                 x = np.array(list(pr)) * scale * 1.12
-                ax.errorbar(x, [base * m for m, _, _ in pr.values()], yerr=[base * e for _, e, _ in pr.values()],
+                ax.errorbar(x, [base * m for m, _, _ in pr.values()], yerr=[base * ci_half(v) for v in pr.values()],
                             fmt="s", mfc="none", color="C1", capsize=3, label="paired: auto mean x P/P(auto), same seed")
                 ax.legend(fontsize=6)
         ax.axhline(1.0, color="k", ls="--", lw=0.8, label="Eq. 33 (C = 0.12)")
@@ -246,7 +257,7 @@ def _vs_phi(rows, ax, label="simulation", eq9=False):
     st = seed_means(rows, "phi_init")
     if not st:
         return
-    x, m = _errorbar(ax, st, label=label + " (seed mean, std)")
+    x, m = _errorbar(ax, st, label=label + " (seed mean, 95 % CI)")
     mat = _material(rows[0])
     g = np.geomspace(min(x) / 1.5, max(x) * 1.5, 50)
     ax.loglog(g, tensile_strength_eq33(mat, g), "k--", lw=0.8, label="Eq. 33 (C = 0.12)")
@@ -275,7 +286,7 @@ def fig5(rows, ax_set):
     sel = [r for r in control_rows(rows, ("phi_init",)) if r.get(PEAK) is not None]
     st = seed_means(sel, "phi_init", value=lambda r: r[PEAK])
     if st:
-        _errorbar(right, st, label="simulation (seed mean, std)")
+        _errorbar(right, st, label="simulation (seed mean, 95 % CI)")
     right.axhline(0.5, color="k", ls="--", lw=0.8, label="T19: about half")
     right.set_xscale("log")
     right.set_ylim(0, 1)
@@ -342,7 +353,7 @@ def fig8(rows, ax_set):
     st = seed_means(sel, key, value=lambda r: r[COARSE] / _eq33(r))
     if not st:
         return
-    x, m = _errorbar(ax, st, 1e10, label="simulation (seed mean, std)")
+    x, m = _errorbar(ax, st, 1e10, label="simulation (seed mean, 95 % CI)")
     ax.axhline(1.0, color="k", ls="--", lw=0.8, label="Eq. 31 / 33: no $\\xi_{crit}$")
     fit = _power_fit(x, m)
     if fit is not None:
@@ -382,7 +393,7 @@ def fig11(rows, ax_set):
             x = np.array(list(st)) * (1.0 + 0.04 * k)  # side by side at each phi_init
             # the left panel's series keeps its colour (C0) on the right
             seeds = max(v[2] for v in st.values())
-            right.errorbar(x, [v[0] for v in st.values()], yerr=[v[1] for v in st.values()], fmt="o-", capsize=3,
+            right.errorbar(x, [v[0] for v in st.values()], yerr=[ci_half(v) for v in st.values()], fmt="o-", capsize=3,
                            color="C0" if q == main else f"C{next(others)}",
                            label=rf"$v_b$ = {q:g} $c_{{s,eff}}$ ({seeds} seeds)")
     right.axhline(1.0, color="k", ls="--", lw=0.8, label="Eq. 33 (C = 0.12)")
@@ -467,6 +478,18 @@ def fig3(path, ax_set):
     mat = material(str(res.get("config.material", "ice")), radius=float(res.get("config.radius", 1e-7)))
     g = np.linspace(max(phi[s].min(), 1e-3), phi[s].max(), 50)
     ax.plot(g, compressive_strength_eq9(mat, g), "y-", label="Eq. 9")
+    # the headline: the pinned estimator's P_max (windows merged to <= 10 % change of phi, T19 section 2.5);
+    # the short windows' maximum beside it
+    pred = res.get("result.eq33_prediction_Pa")
+    for key, phi_key, style, name in (("tensile_strength_coarse_Pa", "phi_at_peak_coarse_over_phi_init", "r*",
+                                       "P_max (<= 10 % phi windows, T19 2.5)"),
+                                      ("tensile_strength_Pa", "phi_at_peak_over_phi_init", "kx", "max of short windows")):
+        p, f = res.get("result." + key), res.get("result." + phi_key)
+        phi0 = res.get("result.phi_init", res.get("config.phi_init"))
+        if p is not None and f is not None and phi0 is not None and math.isfinite(float(p)):
+            ratio = f", {float(p) / float(pred):.2f} x Eq. 33" if pred is not None and float(pred) > 0 else ""
+            ax.plot([float(f) * float(phi0)], [float(p)], style, ms=9 if style == "r*" else 6,
+                    label=f"{name}: {float(p):.3g} Pa{ratio}")
     ax.invert_xaxis()
     ax.set_xlabel(r"$\phi$")
     ax.set_ylabel(r"$P_x$ [Pa]")

@@ -104,7 +104,9 @@ def _compress_wall(out, rec, settings):
     """The wall time of the compression this seed's stretch started from (a realization's cost is both)."""
     from ..sweep.collect import _compression
 
-    w = _compression(out, rec.get("state_hash"), settings.get("phi_init")).get("compress_wall_time_s")
+    if not rec.get("state_hash"):
+        return None
+    w = _compression(out, rec["state_hash"], settings.get("phi_init")).get("compress_wall_time_s")
     return float(w) if isinstance(w, (int, float)) else None
 
 

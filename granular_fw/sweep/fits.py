@@ -21,6 +21,7 @@ import numpy as np
 from .collect import format_cost, sweep_cost
 from .grid import config_keys
 
+# COARSE is the pinned estimator (protocol.analysis.ESTIMATOR: T19 section 2.5 read literally), FINE the other
 FINE, COARSE = "tensile_strength_Pa", "tensile_strength_coarse_Pa"
 REGRESSORS = ("phi_init", "radius", "surface_energy")
 REFERENCE = {"phi_init": 1.0, "radius": 0.1e-6, "surface_energy": 0.1}  # Eq. 31's units
@@ -260,7 +261,14 @@ def _fit_lines(rs, key, n_boot):
 def report(rows, keys=(COARSE, FINE), n_boot=1000) -> str:
     """The fits as text (``granular-fw fit DIR``): per group of runs that share every setting but
     phi_init, r0, gamma and seed, Eqs. 25 and 31 where they vary and C of Eq. 33; then C per value of every
-    other setting that varies, and phi_peak / phi_init per phi_init."""
+    other setting that varies, and phi_peak / phi_init per phi_init. The pinned estimator (``COARSE``,
+    T19 section 2.5) is the headline, the short windows' maximum the other column. Runs of two kernel
+    versions are never pooled: each version is reported on its own."""
+    versions = sorted({r.get("kernel_version") or "k1" for r in rows if r.get("status", "ok") == "ok"})
+    if len(versions) > 1:
+        return "\n\n".join(f"=== kernel {v} (runs of other kernel versions are not pooled) ===\n"
+                             + report([r for r in rows if (r.get("kernel_version") or "k1") == v], keys, n_boot)
+                             for v in versions)
     lines = []
     ok = [r for r in rows if r.get("status", "ok") == "ok"]
     lines.append(f"{len(rows)} runs, {len(ok)} ok, {sum(r.get('status') == 'failed' for r in rows)} failed, "
@@ -270,7 +278,8 @@ def report(rows, keys=(COARSE, FINE), n_boot=1000) -> str:
         use = usable(rows, key)
         if not use:
             continue
-        lines.append(f"\n== P_max = {key} ==")
+        role = "pinned estimator, T19 section 2.5" if key == COARSE else "the other column" if key == FINE else ""
+        lines.append(f"\n== P_max = {key}{f' ({role})' if role else ''} ==")
         for label, rs in groups(use).items():
             fits = _fit_lines(rs, key, n_boot)
             if fits or len(groups(use)) == 1:
