@@ -421,3 +421,92 @@ def test_rerun_comparison_reads_the_results_both_record(tmp_path):
         atomic_write_json(result_path(str(tmp_path), h), {"results": b})
     rep = compare_superseded(str(tmp_path), ["same", "moved"])
     assert rep["same"] == ["same"] and rep["differ"] == {"moved": ["steps"]}
+
+
+# --- issue 25: normalised keys, one realization counted once, per-point intervals, kernel versions ---
+
+T19_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "sweeps", "t19")
+
+
+def test_a_default_written_out_hashes_as_the_default():
+    from granular_fw.sweep.grid import normalised_settings
+
+    bare = expand({"seeds": [1], "n": 64})[0]
+    spelled = expand({"seeds": [1], "n": 64, "surface_energy": 0.1, "critical_rolling_displacement": "8A",
+                      "stop_phi_change": 0.1, "spanning_speed_ratio": 0.3, "contact_model": "jkr_dt",
+                      "boundary_speed": "auto", "relax_steps": "auto"})[0]
+    assert run_hash(spelled) == run_hash(bare)
+    # silicate's own gamma written out is silicate's default, ice's is not
+    assert run_hash(expand({"seeds": [1], "material": "silicate", "surface_energy": 0.02})[0]) == \
+        run_hash(expand({"seeds": [1], "material": "silicate"})[0])
+    assert run_hash(expand({"seeds": [1], "material": "ice", "surface_energy": 0.02})[0]) != run_hash(bare)
+    assert run_hash(normalised_settings(spelled)) == run_hash(bare)
+
+
+def test_every_committed_record_keeps_its_name():
+    """sweeps/t19/runs/<hash>.json: the normalised settings of every record hash to its file name."""
+    from granular_fw.sweep.grid import normalised_settings
+
+    names = glob.glob(os.path.join(T19_DIR, "runs", "*.json"))
+    assert len(names) > 200
+    for p in names:
+        with open(p) as fh:
+            rec = json.load(fh)
+        assert run_hash(normalised_settings(rec["settings"])) == os.path.basename(p).split(".")[0], p
+
+
+def test_the_two_records_of_one_realization_collapse_to_one():
+    """N = 1024, seed 1, phi_init 0.1: 0e53bc3f41657040 (stop_phi_change 0.1) and ce4d49da7697e4db (a record
+    of the rule before it, stop_phi_change None) stretch one state and measured the same P_max: one stays,
+    the other is a duplicate of it, and the fiducial point counts seed 1 once."""
+    from granular_fw.sweep.collect import points
+
+    rows = collect_rows(T19_DIR, all_runs=True)
+    by = {r["hash"]: r for r in rows}
+    a, b = by["0e53bc3f41657040"], by["ce4d49da7697e4db"]
+    assert a["state_hash"] == b["state_hash"] and a["tensile_strength_coarse_Pa"] == b["tensile_strength_coarse_Pa"]
+    assert a["status"] == "ok" and b["status"] == "duplicate" and b["duplicate_of"] == a["hash"]
+    assert a["realization"] == b["realization"]
+    fid = [p for p in points(rows) if p["n"] == 1024 and p["phi_init"] == 0.1 and p["material"] == "ice"
+           and p["radius"] == 1e-7 and p["surface_energy"] is None and p["critical_rolling_displacement"] is None
+           and p["boundary_speed"] is None and p["damping_coefficient"] == 0.01]
+    assert len(fid) == 1 and fid[0]["n_seeds"] == len(fid[0]["seeds"]) == 10  # seeds 1-10, each once
+    # no realization is counted twice anywhere in the table
+    ok = [r for r in rows if r["status"] == "ok"]
+    assert len({(r["realization"], r["kernel_version"]) for r in ok}) == len(ok)
+    assert sum(r["status"] == "duplicate" for r in rows) == 17
+    # kept all with dedup=False (a deliberate stop-rule comparison)
+    assert all(r["status"] != "duplicate" for r in collect_rows(T19_DIR, all_runs=True, dedup=False))
+
+
+def test_points_carry_seed_count_mean_sd_and_the_t_interval():
+    from granular_fw.sweep.collect import points
+    from granular_fw.sweep.stats import t_quantile
+
+    rows = [{"status": "ok", "n": 64, "phi_init": 0.1, "seed": s, "tensile_strength_coarse_Pa": p,
+             "tensile_strength_Pa": 2 * p, "eq33_prediction_Pa": 1000.0, "phi_at_peak_coarse_over_phi_init": 0.5}
+            for s, p in ((1, 800.0), (2, 1000.0), (3, 1200.0))]
+    rows.append(dict(rows[0], n=128))  # another point
+    pts = points(rows)
+    assert len(pts) == 2
+    p = next(p for p in pts if p["n"] == 64)
+    assert p["n_seeds"] == 3 and p["seeds"] == [1, 2, 3] and p["kernel_version"] == "k1"
+    assert p["ratio_to_eq33_mean"] == pytest.approx(1.0) and p["ratio_to_eq33_sd"] == pytest.approx(0.2)
+    half = t_quantile(0.975, 2) * 0.2 / math.sqrt(3)
+    assert [p["ratio_to_eq33_ci95_lo"], p["ratio_to_eq33_ci95_hi"]] == pytest.approx([1 - half, 1 + half])
+    assert p["ratio_to_eq33_fine_mean"] == pytest.approx(2.0)
+
+
+def test_two_kernel_versions_are_never_pooled():
+    from granular_fw.sweep.collect import KernelMixError, check_kernels, points
+    from granular_fw.sweep.fits import report
+
+    rows = [{"status": "ok", "n": 64, "phi_init": f, "seed": s, "tensile_strength_coarse_Pa": 1000.0 * f ** 1.8 * (1 + 0.1 * s),
+             "tensile_strength_Pa": 1100.0 * f ** 1.8, "eq33_prediction_Pa": 1000.0 * f ** 1.8 * 0.12 / 0.12,
+             **({"kernel_version": "k2"} if s == 3 else {})} for s in (1, 2, 3) for f in (0.1, 0.2)]
+    p = points(rows)
+    assert all("mix kernel versions ['k1', 'k2']" in q["error"] for q in p) and "ratio_to_eq33_mean" not in p[0]
+    with pytest.raises(KernelMixError, match="k1.*k2"):
+        check_kernels(rows)
+    text = report(rows, n_boot=50)
+    assert "=== kernel k1" in text and "=== kernel k2" in text
