@@ -53,13 +53,19 @@ def atomic_write_json(path, obj, **dump_kw) -> None:
             json.dump(obj, fh, **dump_kw)
 
 
-def atomic_h5(path, write) -> None:
-    """Call ``write(h5file)`` on a temporary HDF5 file, then put it in place atomically."""
+def atomic_h5(path, write, checksum: bool = True) -> None:
+    """Call ``write(h5file)`` on a temporary HDF5 file, then put it in place atomically. With ``checksum``
+    (default), the file's datasets and attributes are checksummed last (``preflight.write_checksum``), so a
+    reader (``check_h5_file``: ``analyze``, ``export``, a resume) finds any later change."""
     import h5py
 
     with atomic_path(os.fspath(path)) as tmp:
         with h5py.File(tmp, "w") as h:
             write(h)
+            if checksum:
+                from .preflight import write_checksum
+
+                write_checksum(h)
 
 
 class OutputLocked(OSError):

@@ -113,20 +113,63 @@ def _from_h5py(exc: BaseException) -> bool:
     return last is not None and f"{os.sep}h5py{os.sep}" in last
 
 
+def _user_errors() -> tuple:
+    """Exceptions that are user-caused outcomes, not bugs, though not ValueErrors: a network that does not
+    span the box (small N), a plugin that cannot be loaded."""
+    out = []
+    try:
+        from .protocol.stages import PercolationError
+
+        out.append(PercolationError)
+    except ImportError:  # pragma: no cover
+        pass
+    from .registry import PluginError
+
+    out.append(PluginError)
+    return tuple(out)
+
+
+def _interrupted(cmd, exc) -> int:
+    from .interrupt import Interrupted
+
+    code = getattr(exc, "exit_code", 130)
+    name = "SIGTERM" if code == 143 else "SIGINT" if isinstance(exc, Interrupted) else "Ctrl-C"
+    detail = getattr(exc, "detail", "")
+    print(f"granular-fw {cmd}: interrupted ({name})" + (f"; {detail}" if detail else ""), file=sys.stderr, flush=True)
+    return code
+
+
 def main(argv=None):
     """Entry point. No traceback reaches the user: bad input and file errors (ValueError, including
     granular_fw.preflight.InputError and tomllib.TOMLDecodeError; KeyError, TypeError; OSError,
-    including FileNotFoundError, PermissionError and h5py's errors) print ``granular-fw <cmd>: error: ...``
-    and exit 2; Ctrl-C exits 130; anything else prints an internal-error line and exits 1 (set
-    ``GRANULAR_FW_DEBUG=1`` for the traceback)."""
+    including FileNotFoundError, PermissionError and h5py's errors; a network that does not span the box;
+    a plugin that cannot be loaded) print ``granular-fw <cmd>: error: ...`` and exit 2; SIGINT exits 130
+    and SIGTERM 143, saying what was kept (granular_fw/interrupt.py); anything else prints an
+    internal-error line and exits 1 (set ``GRANULAR_FW_DEBUG=1`` for the traceback)."""
+    from . import interrupt
+
+    interrupt.install()
     args = build_parser().parse_args(argv)
     cmd = getattr(args, "command", None) or "?"
     debug = os.environ.get("GRANULAR_FW_DEBUG", "") not in ("", "0")
+    from .validate import numba_cache_problem
+
+    problem = numba_cache_problem()
+    if problem:  # numba would silently write kernels into the installed package
+        print(f"granular-fw {cmd}: error: {problem}", file=sys.stderr)
+        return 2
     try:
         return int(args.func(args) or 0)
-    except KeyboardInterrupt:
-        print(f"granular-fw {cmd}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        return _interrupted(cmd, exc)
+    except SystemError as exc:  # a signal raised inside a compiled call: still an interrupt, not a bug
+        if interrupt.pending() is None:
+            if debug:
+                raise
+            print(f"granular-fw {cmd}: internal error: SystemError: {_describe(exc)} "
+                  "(set GRANULAR_FW_DEBUG=1 to see the traceback)", file=sys.stderr)
+            return 1
+        return _interrupted(cmd, interrupt.Interrupted(interrupt.pending()))
     except BrokenPipeError:  # e.g. piped into `head`: nothing left to tell; keep the exit flush quiet
         try:
             devnull = os.open(os.devnull, os.O_WRONLY)
@@ -142,6 +185,9 @@ def main(argv=None):
     except Exception as exc:  # a bug: still no traceback for the user, but say how to get one
         if debug:
             raise
+        if isinstance(exc, _user_errors()):
+            print(f"granular-fw {cmd}: error: {_describe(exc)}", file=sys.stderr)
+            return 2
         if _from_h5py(exc):  # h5py's own RuntimeErrors are file problems, not bugs
             print(f"granular-fw {cmd}: error: {_describe(exc)}", file=sys.stderr)
             return 2

@@ -33,6 +33,8 @@ __all__ = [
     "load_toml",
     "check_h5_file",
     "dataset_checksum",
+    "attribute_checksum",
+    "content_checksum",
     "write_checksum",
     "verify_checksum",
     "file_checksum",
@@ -332,11 +334,52 @@ def dataset_checksum(h5file, names=None) -> str:
     return h.hexdigest()
 
 
+#: root attribute naming what the checksum covers; "datasets+attributes" since issue 29 (before: datasets)
+SCOPE_ATTR = CHECKSUM_ATTR + "_scope"
+_OWN_ATTRS = (CHECKSUM_ATTR, CHECKSUM_ATTR + "_datasets", SCOPE_ATTR)
+
+
+def _attr_bytes(value) -> bytes:
+    if isinstance(value, bytes):
+        return b"b" + value
+    if isinstance(value, str):
+        return b"s" + value.encode()
+    arr = np.asarray(value)
+    if arr.dtype.kind in "OUS":
+        return b"o" + repr(arr.tolist()).encode()
+    return arr.dtype.str.encode() + repr(arr.shape).encode() + np.ascontiguousarray(arr).tobytes()
+
+
+def attribute_checksum(h5file) -> str:
+    """SHA-256 (hex) over every attribute of an open file (root, groups and datasets: object name, attribute
+    name, value; sorted), leaving out the checksum's own attributes. An edited root attribute of a
+    checkpoint (its time, dt, model) or of its ``extra`` group (stage, digest) changes it."""
+    import h5py
+
+    objs = [("", h5file)]
+    h5file.visititems(lambda n, o: objs.append((n, o)) if isinstance(o, (h5py.Group, h5py.Dataset)) else None)
+    h = hashlib.sha256()
+    for name, obj in sorted(objs, key=lambda t: t[0]):
+        for key in sorted(obj.attrs):
+            if name == "" and key in _OWN_ATTRS:
+                continue
+            h.update(name.encode() + b"\0" + key.encode() + b"\0" + _attr_bytes(obj.attrs[key]) + b"\0")
+    return h.hexdigest()
+
+
+def content_checksum(h5file, names=None) -> str:
+    """SHA-256 (hex) of :func:`dataset_checksum` and :func:`attribute_checksum` together: what
+    :func:`write_checksum` stores."""
+    return hashlib.sha256((dataset_checksum(h5file, names) + attribute_checksum(h5file)).encode()).hexdigest()
+
+
 def write_checksum(h5file, names=None) -> str:
-    """Store :func:`dataset_checksum` in the root attribute ``sha256`` of an open, writable file (call
-    it after the last dataset is written, before closing); returns the digest."""
-    digest = dataset_checksum(h5file, names)
+    """Store :func:`content_checksum` (datasets and attributes) in the root attribute ``sha256`` of an open,
+    writable file (call it after the last dataset and attribute are written, before closing); returns the
+    digest. ``sha256_scope`` records what it covers, so files of either scope verify."""
+    digest = content_checksum(h5file, names)
     h5file.attrs[CHECKSUM_ATTR] = digest
+    h5file.attrs[SCOPE_ATTR] = "datasets+attributes"
     if names is not None:
         h5file.attrs[CHECKSUM_ATTR + "_datasets"] = "\n".join(sorted(names))
     return digest
@@ -354,14 +397,16 @@ def verify_checksum(h5file, names=None, what: str | None = None) -> bool:
     if names is None and CHECKSUM_ATTR + "_datasets" in h5file.attrs:
         names = _plain(h5file.attrs[CHECKSUM_ATTR + "_datasets"]).split("\n")
     try:
-        now = dataset_checksum(h5file, names)
+        scope = _plain(h5file.attrs.get(SCOPE_ATTR, "datasets"))
+        # files written before issue 29 carry a checksum over their datasets only
+        now = content_checksum(h5file, names) if scope == "datasets+attributes" else dataset_checksum(h5file, names)
     except KeyError as exc:
         label = what or _name(getattr(h5file, "filename", "?"))
         raise InputError(f"{label}: {exc.args[0]}, which its checksum covers; the file is damaged") from None
     if now != stored:
         label = what or _name(getattr(h5file, "filename", "?"))
         raise InputError(f"{label}: checksum mismatch (stored {stored[:12]}..., data {now[:12]}...); the file "
-                         "was damaged or changed after it was written")
+                         "(its data or attributes) was damaged or changed after it was written")
     return True
 
 

@@ -46,6 +46,19 @@ _BUILTIN = {
 
 _RUNTIME: dict[str, dict[str, object]] = {k: {} for k in GROUPS}
 
+#: the abstract base a plugin of each kind must derive from (dotted paths: imported when a plugin is loaded)
+BASES = {
+    "contact_models": "granular_fw.contact.base:ContactModel",
+    "boundaries": "granular_fw.boundary.base:Boundary",
+    "integrators": "granular_fw.integrate.base:Integrator",
+    "observers": "granular_fw.observe.base:Observer",
+}
+
+
+class PluginError(ValueError):
+    """A plugin that cannot be used: its module is missing, its import raises, or its target is not a
+    plugin of its kind. The message names the entry point, its distribution and what to do."""
+
 
 def normalize(name: str) -> str:
     """'JKR-DT', 'jkr_dt' and 'JkrDt' are the same key."""
@@ -59,11 +72,30 @@ def _check_kind(kind: str) -> str:
     return kind
 
 
-def _load(target: str):
+def _load(target: str, kind: str | None = None, name: str = "", dist: str = "granular-fw"):
+    """Import ``module:attr``; every failure is a :class:`PluginError` naming the plugin (never an internal
+    error): a missing module, an import that raises, a missing attribute, a target of the wrong kind."""
     mod, _, attr = target.partition(":")
-    obj = importlib.import_module(mod)
-    for part in attr.split("."):
-        obj = getattr(obj, part)
+    where = f"plugin {name!r} ({target}, from {dist})" if name else f"{target}"
+    try:
+        obj = importlib.import_module(mod)
+    except ModuleNotFoundError as exc:
+        raise PluginError(f"{where}: its module {exc.name!r} is not installed; reinstall {dist} or uninstall it "
+                          "(`granular-fw plugins` lists the plugins)") from None
+    except Exception as exc:  # the plugin's own import failed: its bug, reported as such
+        raise PluginError(f"{where}: importing {mod!r} raised {type(exc).__name__}: {exc}; fix or uninstall "
+                          f"{dist}") from None
+    for part in attr.split(".") if attr else ():
+        try:
+            obj = getattr(obj, part)
+        except AttributeError:
+            raise PluginError(f"{where}: {mod!r} has no attribute {part!r}; the entry point is wrong") from None
+    if kind in BASES:
+        bmod, _, battr = BASES[kind].partition(":")
+        base = getattr(importlib.import_module(bmod), battr)
+        if not (isinstance(obj, type) and issubclass(obj, base)):
+            raise PluginError(f"{where}: {obj!r} is not a {base.__name__} subclass, so it cannot be a "
+                              f"{kind[:-1].replace('_', ' ')}; the entry point names the wrong object")
     return obj
 
 
@@ -74,6 +106,12 @@ def _entry_points(kind: str) -> dict[str, tuple[str, str]]:
     for ep in md.entry_points(group=GROUPS[kind]):
         key = normalize(ep.name)
         dist = ep.dist.name if getattr(ep, "dist", None) is not None else "?"
+        if key in _BUILTIN[kind] and ep.value != _BUILTIN[kind][key]:
+            warnings.warn(
+                f"plugin {key!r} of {dist} ({ep.value}) has the name of a built-in {kind[:-1].replace('_', ' ')}: "
+                f"the built-in {_BUILTIN[kind][key]} is used, the plugin is ignored; rename its entry point",
+                RuntimeWarning, stacklevel=2)
+            continue
         if key in found and found[key][0] != ep.value:
             warnings.warn(
                 f"two plugins named {key!r} in {GROUPS[kind]}: {found[key]} and {(ep.value, dist)}; "
@@ -121,7 +159,7 @@ def get_class(kind: str, name: str):
         return _load(_BUILTIN[kind][key])
     eps = _entry_points(kind)
     if key in eps:
-        return _load(eps[key][0])
+        return _load(eps[key][0], kind, key, eps[key][1])
     raise KeyError(
         f"unknown {kind[:-1].replace('_', ' ')} {name!r}; available: {', '.join(available(kind))}"
     )

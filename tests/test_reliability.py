@@ -231,9 +231,10 @@ def test_checksum_detects_changed_data(tmp_path):
     path = _state_file(tmp_path / "state.h5")
     with h5py.File(path, "r") as h:
         assert preflight.verify_checksum(h)
-        digest = preflight.dataset_checksum(h)
+        digest = preflight.content_checksum(h)  # datasets and attributes (issue 29)
         assert digest == h.attrs["sha256"] and len(digest) == 64
-        assert preflight.dataset_checksum(h, ["x"]) != digest
+        assert h.attrs["sha256_scope"] == "datasets+attributes"
+        assert preflight.content_checksum(h, ["x"]) != digest
     with h5py.File(path, "r+") as h:
         h["v"][500, 1] += 1e-12  # one changed value, file structure intact
     with pytest.raises(InputError, match="checksum mismatch"):

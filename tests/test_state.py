@@ -65,7 +65,11 @@ def test_checkpoint_of_another_version_is_refused(tmp_path):
     p = tmp_path / "c.h5"
     a.checkpoint(p)
     with h5py.File(p, "r+") as h:
-        h.attrs["version"] = CHECKPOINT_VERSION + 1  # attrs are outside the dataset checksum
+        h.attrs["version"] = CHECKPOINT_VERSION + 1
+        # the checksum covers attributes (issue 29): a file of another version comes with its own checksum
+        from granular_fw.preflight import write_checksum
+
+        write_checksum(h)
     with pytest.raises(ValueError, match=f"version {CHECKPOINT_VERSION + 1} is not supported"):
         _sim(observers=False).restore(p)
 

@@ -1,6 +1,7 @@
 """Checkpoints: the whole :class:`~granular_fw.state.State` (``State.SCHEMA``: contact history, box and
 the engine's running totals included) plus the observers' records, written atomically (temp file, fsync,
-rename) with a SHA-256 checksum over the datasets that restore verifies. Version 1 is the schema the
+rename) with a SHA-256 checksum over the datasets and the attributes (root, ``extra``: time, dt, stage,
+digest) that restore verifies. Version 1 is the schema the
 project has written since its first checkpoint; files of other versions are refused."""
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ import os
 import numpy as np
 
 from ..atomic import atomic_h5
-from ..preflight import verify_checksum, write_checksum
+from ..preflight import verify_checksum
 
 CHECKPOINT_VERSION = 1
 
@@ -33,10 +34,8 @@ def write_checkpoint(path, state, *, model_description: str, observers=(), extra
             g = h.create_group("extra")
             for k, v in extra.items():
                 g.attrs[k] = v
-        write_checksum(h)
-        h.flush()
 
-    atomic_h5(path, write)
+    atomic_h5(path, write, checksum=True)  # over datasets and attributes (issue 29)
 
 
 def read_checkpoint(path, state, observers=()) -> dict:

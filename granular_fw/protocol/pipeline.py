@@ -17,6 +17,7 @@ import warnings
 
 import attrs
 
+from .. import interrupt
 from ..observe.h5md import H5MDWriter
 from ..observe.ledger import EnergyLedger
 from ..observe.log import ThermoLog
@@ -217,8 +218,11 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5md", checkpoint_every:
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         try:
-            run_stages(sim, stages, context, checkpoint=checkpoint, checkpoint_every=checkpoint_every,
-                       first_stage=first, resumed=resumed)
+            # SIGINT / SIGTERM stop at a chunk's end with a checkpoint (granular_fw/interrupt.py, issue 29)
+            with interrupt.deferred():
+                run_stages(sim, stages, context, checkpoint=checkpoint, checkpoint_every=checkpoint_every,
+                           first_stage=first, resumed=resumed,
+                           on_chunk=interrupt.chunk_hook(checkpoint if checkpoint_every else None, ckpt))
         except _Interrupted:
             return {"interrupted_at_step": sim.step}
     wall = wall_before + time.perf_counter() - wall0
@@ -293,7 +297,9 @@ def run_compress(cfg: TensileConfig, targets, out="compress.h5", log_stream=None
             raise _Interrupted()
 
     try:
-        run_stages(sim, [stage], context, checkpoint=checkpoint, checkpoint_every=checkpoint_every, resumed=resumed)
+        with interrupt.deferred():
+            run_stages(sim, [stage], context, checkpoint=checkpoint, checkpoint_every=checkpoint_every, resumed=resumed,
+                       on_chunk=interrupt.chunk_hook(checkpoint if checkpoint_every else None, ckpt))
     except _Interrupted:
         sim.close()
         return {"interrupted_at_step": sim.step}

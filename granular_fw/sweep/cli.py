@@ -11,6 +11,10 @@ def _cmd_sweep(args):
     from .grid import find_grid, load_grid
     from .runner import estimate, run_sweep, union
 
+    from ..validate import check_resources
+
+    # before any grid is read or worker started: a non-positive count waited forever (issue 29)
+    check_resources(workers=args.workers, checkpoint_every=args.checkpoint_every)
     if not args.grid and not args.quick:
         raise ValueError("name a grid file (or use --quick for grids/quick.toml)")
     if not args.grid:  # --quick alone: the quick figure set

@@ -203,6 +203,9 @@ def run_settings(partial: dict, where: str = "run") -> dict:
             cfg = preset_config(None, **{**partial, "threads": 1})
         else:
             cfg = TensileConfig.from_mapping({**partial, "threads": 1})
+        from ..validate import check_physics
+
+        check_physics(cfg)  # the model's own validity (xi_crit, the JKR contact, dt), before any run starts
     except (ValueError, TypeError) as exc:
         raise GridError(f"{where}: settings {partial}: {exc}") from None
     d = _material_defaults(attrs.asdict(cfg))

@@ -146,6 +146,10 @@ def stretch_task(out, h, sh, settings, state_file, checkpoint_every, h5md, meta)
                                                          resume=True, plots=False), work + ".ckpt")
         if "interrupted_at_step" in res:
             raise RuntimeError(f"run_tensile stopped early at step {res['interrupted_at_step']}")
+        if res.get("measurement_failed"):  # issue 29: a failed measurement is a failed run, not a result
+            from ..protocol.analysis import MeasurementFailed
+
+            raise MeasurementFailed(f"no tensile strength measured: {res['failure_reason']}")
         results = {k: _clean(v) for k, v in res.items() if v is None or isinstance(v, (bool, int, float, str))}
         if isinstance(res.get("stress_curve"), dict):  # P_x(phi) of the stretch, for the curve figures
             results["stress_curve"] = {k: [_clean(x) for x in v] for k, v in res["stress_curve"].items()}
@@ -369,6 +373,10 @@ def run_sweep(grids, out, workers=None, dask=None, h5md=False, checkpoint_every=
     an upgrade), keeping the replaced results in runs/superseded/ and reporting which were reproduced."""
     stream = sys.stderr if stream is None else stream
     out = os.path.abspath(out)
+    if workers is not None:  # 0 or fewer workers never ran a task: "0 running, ETA ?" forever (issue 29)
+        from ..validate import check_resources
+
+        check_resources(workers=workers, checkpoint_every=checkpoint_every)
     workers = int(workers or os.cpu_count() or 1)
     parts = grids if isinstance(grids, (list, tuple)) else [grids]
     grid = union(grids)
