@@ -89,3 +89,17 @@ def seeds_for(rel_sd: float, rel_half_width: float, level: float = LEVEL, n_max:
         if t_quantile(0.5 + level / 2, n - 1) * rel_sd / math.sqrt(n) <= rel_half_width:
             return n
     return n_max
+
+
+def welch(x, y, level: float = LEVEL) -> dict:
+    """mean(y) - mean(x) of two independent samples (two N, two ensembles) with Welch's interval:
+    t(nu) sqrt(s_x^2/n_x + s_y^2/n_y), nu by the Welch-Satterthwaite formula (Welch 1947)."""
+    a, b = _finite(x), _finite(y)
+    if len(a) < 2 or len(b) < 2:
+        return {"diff": math.nan, "ci": [math.nan, math.nan], "dof": math.nan}
+    va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
+    d = float(b.mean() - a.mean())
+    se = math.sqrt(va + vb)
+    dof = (va + vb) ** 2 / (va**2 / (len(a) - 1) + vb**2 / (len(b) - 1)) if va + vb > 0 else float(len(a) + len(b) - 2)
+    half = t_quantile(0.5 + level / 2, dof) * se
+    return {"diff": d, "ci": [d - half, d + half], "dof": float(dof)}
