@@ -194,3 +194,27 @@ def test_precision_adds_seeds_up_to_max_seeds_and_says_which(ensemble):
     with open(js) as fh:
         rep = json.load(fh)
     assert rep["seeds_run"] == 3 and rep["precision"]["result"].startswith("reached")
+
+
+def test_welch_and_the_n_table(tmp_path):
+    """Welch's interval holds a known shift of two normal samples; the N table reads the ensemble JSONs,
+    gives the bias against the largest N and the seeds a +-5 % CI needs."""
+    from granular_fw.protocol.ensemble import _summaries, n_table, write_json
+
+    rng = np.random.default_rng(5)
+    x, y = rng.normal(1.0, 0.2, 40), rng.normal(0.8, 0.05, 10)
+    w = stats.welch(x, y)
+    assert w["ci"][0] <= -0.2 <= w["ci"][1] and w["diff"] == pytest.approx(y.mean() - x.mean())
+    paths = []
+    for n, vals in ((1024, x), (16384, y)):
+        rows = [{"seed": i + 1, "status": "ok", "ratio_to_eq33": v, "ratio_to_eq33_fine": 1.1 * v,
+                 "phi_at_peak_over_phi_init": 0.5, "tensile_strength_Pa": v, "wall_time_s": 10.0 * n / 1024}
+                for i, v in enumerate(vals)]
+        rep = {"n": n, "kernel_version": "k1", "seeds_ok": len(rows), "seeds_run": len(rows), "per_seed": rows,
+               "ci_method": stats.T_METHOD, **_summaries(rows)}
+        paths.append(str(tmp_path / f"n{n}.json"))
+        write_json(paths[-1], rep)
+    text = n_table(paths)
+    row = next(line for line in text.splitlines() if line.startswith("| 1024 "))
+    assert f"{w['diff'] * -1:+.3f}" in row  # N = 1024 minus N = 16384
+    assert f"| {stats.seeds_for(x.std(ddof=1) / x.mean(), 0.05)} |" in row
