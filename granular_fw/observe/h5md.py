@@ -146,7 +146,10 @@ class H5MDWriter(Observer):
         check_output_path(self.path, what="H5MD output file")  # before the first step, not at the end
         self._sim_params = _scene_parameters(sim)
         self._periodic = sim.periodic
-        radius = getattr(sim, "radius", None)  # per-particle radii, where a scene has them
+        # per-particle radii, where a scene has them (``radii``, issue 26's Simulation argument, or ``radius``)
+        radius = getattr(sim, "radii", None)
+        if radius is None:
+            radius = getattr(sim, "radius", None)
         if radius is None or np.ndim(radius) == 0:
             radius = np.full(sim.n, float(sim.model.radius if radius is None else radius))
         self._radius = np.asarray(radius, dtype=np.float64) * NM
