@@ -22,6 +22,7 @@ import attrs
 import numpy as np
 
 from .bcca import Aggregate
+from .contacts import contact_pairs
 from .percolation import (
     _box_array,
     minimum_image_shifts,
@@ -380,23 +381,6 @@ def coordination_numbers(n: int, contacts: ArrayLike) -> np.ndarray:
     """Number of contacts of each of the ``n`` monomers."""
     c = np.asarray(contacts, dtype=np.int64).reshape(-1, 2)
     return np.bincount(c.ravel(), minlength=n)
-
-
-def contact_pairs(
-    positions: ArrayLike, radii: ArrayLike, box_lengths: Optional[ArrayLike] = None, tolerance: float = 0.0
-) -> np.ndarray:
-    """(M, 2) pairs i < j in contact: centre distance d_ij <= r_i + r_j + ``tolerance`` (m), minimum image
-    in a periodic box (``box_lengths`` (3,), inf = open axis). Feed to :func:`coordination_numbers`."""
-    from .io import geometric_contacts
-
-    r = np.asarray(radii, dtype=np.float64).ravel()
-    x = np.asarray(positions, dtype=np.float64)
-    if r.shape != (len(x),) or not (np.all(np.isfinite(r)) and np.all(r > 0)):
-        raise ValueError(f"radii must be N = {len(x)} finite lengths > 0, got shape {r.shape}")
-    if not (math.isfinite(tolerance) and tolerance >= 0):
-        raise ValueError(f"tolerance must be a finite length >= 0 m, got {tolerance!r}")
-    r_ref = float(r.max())
-    return geometric_contacts(x, r_ref, box_lengths, 2.0 * r_ref + tolerance, radii=r)
 
 
 def coordination_distribution(n: int, contacts: ArrayLike) -> Tuple[np.ndarray, np.ndarray]:

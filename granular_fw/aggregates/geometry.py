@@ -2,7 +2,7 @@
 rotation, an isotropic direction, an orthonormal frame about it, a uniform impact point on a disk, and the
 snap of a moving body onto exact contact.
 
-Separate from bcca.py so that it holds the ``Aggregate`` container and the cluster-cluster algorithm only;
+Separate from bcca.py so that it holds the cluster-cluster algorithm only (the container is in aggregate.py);
 bcca.py re-exports these names (bpca.py imports them from there).
 """
 

@@ -11,8 +11,7 @@ accepts only Angstrom / nm / pm / fm)::
     /particles/all/position/value  (1, N, 3) float64, unit "nm"
     /particles/all/position/step   (1,) int64, unit ""
     /particles/all/position/time   (1,) float64, unit "ps" (as the simulation output's H5MDWriter)
-    /particles/all/radius          (N,) float64, unit "nm" (time independent): each monomer's own radius
-                                   (nm as the positions; readers convert any unit attribute)
+    /particles/all/radius          (N,) float64, unit "nm" (time independent), each monomer's own radius
     /connectivity/contacts         (M, 2) int64, unit "", attrs particles_group = "/particles/all"
     /parameters                attrs radius_m (r0, or the median for unequal monomers), seed, n, method,
                                material, polydisperse (0/1)
@@ -39,6 +38,7 @@ import numpy as np
 
 from ..atomic import atomic_path  # noqa: F401  (the package's one atomic writer; exports use it)
 from .bcca import Aggregate
+from .contacts import geometric_contacts  # noqa: F401  (re-exported: its home before issue 26)
 
 __all__ = [
     "parse_length",
@@ -260,50 +260,6 @@ def _radii(f, n: int) -> Optional[np.ndarray]:
     if values.shape != (n,) or np.all(values == values[0]):
         return None
     return values
-
-
-def geometric_contacts(positions, radius: float, box_lengths=None, reach: Optional[float] = None,
-                       radii=None) -> np.ndarray:
-    """(M, 2) pairs i < j whose centres lie within ``reach`` (default 2 r0 (1 + 1e-6)), minimum image in a
-    periodic box (``box_lengths`` (3,), inf = open axis). For files that store no contact list.
-
-    With per-particle ``radii`` (N,) the contact test is d_ij <= r_i + r_j + (reach - 2 r0): the same
-    tolerance beyond touching as for equal spheres of ``radius``."""
-    if radii is not None:
-        return _geometric_contacts_radii(positions, radius, box_lengths, reach, radii)
-    from scipy.spatial import cKDTree
-
-    x = np.asarray(positions, dtype=np.float64)
-    reach = 2.0 * radius * (1.0 + 1e-6) if reach is None else float(reach)
-    if box_lengths is None:
-        tree = cKDTree(x)
-    else:
-        box = np.asarray(box_lengths, dtype=np.float64)
-        per = np.isfinite(box) & (box > 2 * reach)
-        lo = x.min(axis=0)
-        span = x.max(axis=0) - lo
-        size = np.where(per, box, span + 4.0 * reach + 1.0 * radius)
-        xs = np.where(per, np.mod(x + 0.5 * np.where(per, box, 0.0), np.where(per, box, 1.0)), x - lo + reach)
-        xs = np.minimum(xs, np.nextafter(size, 0.0))
-        tree = cKDTree(xs, boxsize=size)
-    pairs = tree.query_pairs(reach, output_type="ndarray")
-    return np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
-
-
-def _geometric_contacts_radii(positions, radius, box_lengths, reach, radii) -> np.ndarray:
-    r = np.asarray(radii, dtype=np.float64).ravel()
-    tol = 2.0 * radius * 1e-6 if reach is None else float(reach) - 2.0 * radius
-    cand = geometric_contacts(positions, float(r.max()), box_lengths, 2.0 * float(r.max()) + tol)
-    if len(cand) == 0:
-        return cand
-    x = np.asarray(positions, dtype=np.float64)
-    d = x[cand[:, 1]] - x[cand[:, 0]]
-    if box_lengths is not None:
-        box = np.asarray(box_lengths, dtype=np.float64)
-        per = np.isfinite(box)
-        d[:, per] -= box[per] * np.rint(d[:, per] / box[per])
-    keep = np.linalg.norm(d, axis=1) <= r[cand[:, 0]] + r[cand[:, 1]] + tol
-    return cand[keep]
 
 
 def _time_seconds(ds, k) -> float:
