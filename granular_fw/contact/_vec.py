@@ -49,10 +49,17 @@ def normalize(a):
 
 @njit(inline="always")
 def rotate(n, th):
-    """Rotate n by the rotation vector th to second order, then renormalise.
+    """Rotate the unit vector n by the rotation vector th to second order, renormalised without a root.
 
-    n' = n + th x n + (1/2) th x (th x n): the Taylor series of exp([th]x) n, error O(|th|^3).
+    m = n + th x n + (1/2) th x (th x n) is the Taylor series of exp([th]x) n, error O(|th|^3), and
+    |m|^2 = 1 + eps with eps = |th|^4/4 + (|n|^2 - 1). The factor (3 - |m|^2)/2 is one Newton step of
+    1/sqrt(|m|^2) from 1, so |n'|^2 = 1 - (3/4) eps^2 + O(eps^3): the drift of |n| does not accumulate
+    (each step squares it) and no sqrt or division is spent (kernel k2; tests/test_kernel_k2.py bounds it).
     """
     c1 = cross(th, n)
     c2 = cross(th, c1)
-    return normalize((n[0] + c1[0] + 0.5 * c2[0], n[1] + c1[1] + 0.5 * c2[1], n[2] + c1[2] + 0.5 * c2[2]))
+    mx = n[0] + c1[0] + 0.5 * c2[0]
+    my = n[1] + c1[1] + 0.5 * c2[1]
+    mz = n[2] + c1[2] + 0.5 * c2[2]
+    s = 1.5 - 0.5 * (mx * mx + my * my + mz * mz)
+    return (s * mx, s * my, s * mz)

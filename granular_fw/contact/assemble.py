@@ -121,7 +121,8 @@ def build_pair(law, effects, ledger):
         if touching == 0 and d2 > p.contact_distance_sq:
             return 0
         d = math.sqrt(d2)
-        n = (dx / d, dy / d, dz / d)
+        inv_d = 1.0 / d  # one division for the three components
+        n = (dx * inv_d, dy * inv_d, dz * inv_d)
         delta = 2.0 * p.r0 - d
         made = touching != 1
         if touching == 1:

@@ -13,7 +13,7 @@ import math
 
 from numba import njit
 
-from .._vec import add, axpy, cross, dot, norm, normalize, scale, sub
+from .._vec import add, axpy, cross, dot, normalize, scale, sub
 from ..compose import RollingPart, TangentialPart, TwistingPart
 
 
@@ -30,8 +30,9 @@ def sliding_displacement(p, ni, nj, n):
 def sliding_yield(p, ni, nj, n):
     """W07 pointer correction: if |zeta| > xi_s,crit move both pointers back to the yield surface."""
     zeta, dnn = sliding_displacement(p, ni, nj, n)
-    zn = norm(zeta)
-    if zn > p.xi_s:
+    z2 = dot(zeta, zeta)
+    if z2 > p.xi_s * p.xi_s:  # compared squared: the root is paid only when the yield fires
+        zn = math.sqrt(z2)
         s = 1.0 - p.xi_s / zn
         delta = scale(s, zeta)
         dl = s * zn
@@ -96,8 +97,9 @@ def rolling_yield(p, ni, nj):
     """W07 pointer correction: if |xi| > xi_crit, n_k <- normalize(n_k - alpha_k Delta / r0)."""
     R = p.reduced_radius
     xi = scale(R, add(ni, nj))
-    xn = norm(xi)
-    if xn > p.xi_r:
+    x2 = dot(xi, xi)
+    if x2 > p.xi_r * p.xi_r:  # compared squared: the root is paid only when the yield fires
+        xn = math.sqrt(x2)
         s = 1.0 - p.xi_r / xn
         delta = scale(s, xi)
         dh = scale(1.0 / (s * xn), delta)

@@ -15,16 +15,32 @@ SIX_THIRD = 6.0 ** (1.0 / 3.0)
 X_BREAK = 6.0 ** (-1.0 / 3.0)  # sqrt(u) at the breaking point u = 6^(-2/3)
 
 
+CHEBYSHEV_STEP = 1e-5  # |s| / x and |s g''/g'| below which one Chebyshev step is the root to round-off
+
+
 @njit
 def jkr_root(p, delta, x):
-    """x = sqrt(a/a0) solving 3x^4 - 2x = delta/delta0 on the stable branch x >= 6^(-1/3).
+    """x = sqrt(a/a0) solving g(x) = 3x^4 - 2x - delta/delta0 = 0 on the stable branch x >= 6^(-1/3).
 
-    Newton from the previous root (warm start). g is convex for x > 0, so from any start right of
-    the breaking point the iteration lands right of the root and then decreases monotonically.
+    From the previous root (warm start) with s = g/g' the Newton step and r = s g''/g': if
+    |s| <= 1e-5 x and |r| <= 1e-5 (a contact between steps, away from the breaking point where g' = 0),
+    one Chebyshev step x - s - (g''/2g') s^2: third order, one division, error (2 c2^2 - c3) s^3 with
+    c_k = g^(k)/(k! g'), which these bounds keep below 1e-15 x. Else (a new contact, a fast approach,
+    the end of the branch) Newton to convergence: g is convex for x > 0, so from any start right of the
+    breaking point the iteration lands right of the root and then decreases monotonically.
+    Kernel k2 (k1: the Newton loop only; tests/test_kernel_k2.py).
     """
     t = delta * p.inv_delta0
     if x <= X_BREAK * 1.0001:
         x = 1.0 + max(t, 0.0)
+    x2 = x * x
+    g = 3.0 * x2 * x2 - 2.0 * x - t
+    inv = 1.0 / (12.0 * x2 * x - 2.0)
+    step = g * inv
+    half_r = 18.0 * x2 * inv * step  # (g''/2g') s, g'' = 36 x^2
+    if abs(step) <= CHEBYSHEV_STEP * x and abs(half_r) <= 0.5 * CHEBYSHEV_STEP:
+        return max(x - step - half_r * step, X_BREAK)
+    x -= step
     for _ in range(100):
         x2 = x * x
         g = 3.0 * x2 * x2 - 2.0 * x - t
