@@ -146,9 +146,23 @@ def main(argv=None):
     a plugin that cannot be loaded) print ``granular-fw <cmd>: error: ...`` and exit 2; SIGINT exits 130
     and SIGTERM 143, saying what was kept (granular_fw/interrupt.py); anything else prints an
     internal-error line and exits 1 (set ``GRANULAR_FW_DEBUG=1`` for the traceback)."""
+    import signal
+
     from . import interrupt
 
+    import threading
+
+    main_thread = threading.current_thread() is threading.main_thread()
+    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)} if main_thread else {}
     interrupt.install()
+    try:
+        return _main(argv, interrupt)
+    finally:  # in-process callers (tests, notebooks) get their handlers back
+        for s, h in old.items():
+            signal.signal(s, h if h is not None else signal.SIG_DFL)
+
+
+def _main(argv, interrupt):
     args = build_parser().parse_args(argv)
     cmd = getattr(args, "command", None) or "?"
     debug = os.environ.get("GRANULAR_FW_DEBUG", "") not in ("", "0")

@@ -70,7 +70,7 @@ class Simulation:
             model=registry.resolve("contact_models", model, ContactModel),
             integrator=registry.resolve("integrators", integrator, Integrator),
             boundary=registry.resolve("boundaries", boundary, Boundary),
-            observers=[registry.resolve("observers", o, Observer) for o in observers],
+            observers=[registry.resolve("observers", o, Observer) for o in _observer_list(observers)],
         )
         x = np.array(positions, dtype=np.float64, copy=True)
         if x.ndim != 2 or x.shape[1] != 3 or x.shape[0] < 1:
@@ -90,15 +90,7 @@ class Simulation:
         self.threads = threads
         self.parallel = (n >= 2048) if parallel is None else bool(parallel)
         box = np.ascontiguousarray(self.boundary.initial_box(particles.x), dtype=np.float64)
-        self.channels = frozenset().union(*(o.channels for o in self.observers)) if self.observers else frozenset()
-        self.ledger_on = "ledger" in self.channels
-        self.virial_on = "virial" in self.channels
-        # per-contact sums the observers declare (observe/reducers.py): compiled in only when declared
-        self.reducers = reducers.declared(self.observers)
-        self._reducer_slots, start = {}, builder.ACCUM_SIZE
-        for r in self.reducers:
-            self._reducer_slots[r.name] = (start, r.size)
-            start += r.size
+        start = self._compile_observers()
         self.state = State(
             particles=particles,
             contacts=ContactList.empty(n, len(self.model.history_fields)),
@@ -117,6 +109,63 @@ class Simulation:
         self._advance = None
         self._primed = False
         self._t0, self._s0 = 0.0, 0
+        self._parts = self._part_ids()
+
+    # ------------------------------------------------------------------ operations after construction
+    def _compile_observers(self) -> int:
+        """Channels and reducers the compiled step must carry for ``self.observers``; returns the size
+        of the accumulator they need."""
+        self.channels = frozenset().union(*(o.channels for o in self.observers)) if self.observers else frozenset()
+        self.ledger_on = "ledger" in self.channels
+        self.virial_on = "virial" in self.channels
+        # per-contact sums the observers declare (observe/reducers.py): compiled in only when declared
+        self.reducers = reducers.declared(self.observers)
+        self._reducer_slots, start = {}, builder.ACCUM_SIZE
+        for r in self.reducers:
+            self._reducer_slots[r.name] = (start, r.size)
+            start += r.size
+        self._observer_ids = tuple(id(o) for o in self.observers)
+        return start
+
+    def _part_ids(self):
+        ops = self.operations
+        return id(ops.model), id(ops.integrator), id(ops.boundary)
+
+    def _sync_operations(self):
+        """``sim.operations`` changed after construction (issue 29: an EnergyLedger appended to
+        ``sim.operations.observers`` ran without the ledger compiled in, and ``energies()`` lost every
+        dissipated channel): before the first step the step is recompiled for the new observers; after it,
+        an observer that needs a channel or reducer the step does not carry is refused (its totals would
+        miss the steps already run), and a replaced model, integrator or boundary is always refused."""
+        ops = self.operations
+        if self._part_ids() != self._parts:
+            raise ValueError("sim.operations.model, .integrator or .boundary was replaced after the Simulation was "
+                             "built; the time step, the input checks and the compiled step belong to the old one: "
+                             "build a new Simulation with it")
+        if tuple(id(o) for o in ops.observers) == self._observer_ids:
+            return
+        ops.observers[:] = [registry.resolve("observers", o, Observer) for o in _observer_list(ops.observers)]
+        new = [o for o in ops.observers if id(o) not in self._observer_ids]
+        channels = frozenset().union(*(o.channels for o in ops.observers)) if ops.observers else frozenset()
+        names = {(r.name, r.size) for r in reducers.declared(ops.observers)}
+        if not self._primed:  # nothing has run yet: recompile for the observers as they are now
+            old_size = len(self.state.totals.accum)
+            size = self._compile_observers()
+            if size != old_size:
+                self.state.totals = Totals.zero(len(self.model.dissipation_channels), builder.WORK_SIZE, size)
+            self._advance = None
+            return
+        missing = sorted(channels - self.channels)
+        missing += sorted(f"reducer {n}" for n, _ in names - {(r.name, r.size) for r in self.reducers})
+        if missing:
+            raise ValueError(
+                f"observer(s) {', '.join(type(o).__name__ for o in new)} added to sim.operations.observers at step "
+                f"{self.step} need {', '.join(missing)}, which the compiled step of this scene does not carry: "
+                "their totals would miss every step already run (an EnergyLedger would lose every dissipated "
+                "channel). Give them to Simulation(observers=[...]), or add them before the first run")
+        self._observer_ids = tuple(id(o) for o in ops.observers)
+        for o in new:
+            o.attach(self)
 
     # ------------------------------------------------------------------ construction
     def _choose_effects(self, effects) -> frozenset:
@@ -226,6 +275,7 @@ class Simulation:
 
     def prime(self):
         """Build the pair list and evaluate the initial forces (done by the first ``run``)."""
+        self._sync_operations()
         if self._primed:
             return
         if self._advance is None:
@@ -360,6 +410,7 @@ class Simulation:
 
     def restore(self, path) -> dict:
         """Load a checkpoint written by :meth:`checkpoint` into this (identically configured) scene."""
+        self._sync_operations()
         extra = read_checkpoint(path, self.state, self.observers)
         self._t0, self._s0 = self.time, self.step
         if self._advance is None:
@@ -384,6 +435,19 @@ for _name, _group in State.SCHEMA + (("time", None), ("dt", None)):
 for _name in ("model", "integrator", "boundary", "observers"):
     setattr(Simulation, _name, property(lambda self, _n=_name: getattr(self.operations, _n),
                                         doc=f"``operations.{_name}``"))
+
+
+def _observer_list(observers) -> list:
+    """``observers`` as a list; a string, a lone observer or class is refused (``observers="ledger"``
+    iterated the string: "unknown observer 'l'")."""
+    if isinstance(observers, (str, bytes)) or isinstance(observers, Observer) or isinstance(observers, type):
+        raise TypeError(f"observers must be a list of observers (instances, classes or registry names), got "
+                        f"{observers!r}; write observers=[{observers!r}]"
+                        + (" (the energy ledger is 'energy_ledger')" if observers in ("ledger", "energy") else ""))
+    try:
+        return list(observers)
+    except TypeError:
+        raise TypeError(f"observers must be a list of observers, got {type(observers).__name__} {observers!r}") from None
 
 
 def _pair_kernel(model, effects, ledger):

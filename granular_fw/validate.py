@@ -26,6 +26,7 @@ import os
 import warnings
 
 import attrs
+import numpy as np
 
 from .preflight import InputError
 
@@ -50,7 +51,7 @@ def strict_bool(value) -> bool:
     'false' from a TOML file would switch a guard off."""
     if isinstance(value, bool):
         return value
-    if type(value).__name__ == "bool_":  # numpy.bool_
+    if isinstance(value, np.bool_):
         return bool(value)
     raise InputError(f"expected a boolean (true or false), got {value!r} ({type(value).__name__})")
 
@@ -102,7 +103,7 @@ def check_field(key, value, typ, optional=False, where=""):
             return parse_length(value)
         except ValueError as exc:
             raise InputError(f"{_where(where)}{key} = {value!r}: {exc}") from None
-    is_bool = isinstance(value, bool) or type(value).__name__ == "bool_"
+    is_bool = isinstance(value, (bool, np.bool_))
     ok = {"bool": is_bool,
           "int": isinstance(value, numbers.Integral) and not is_bool,
           "float": isinstance(value, numbers.Real) and not is_bool,
@@ -120,6 +121,8 @@ def check_field(key, value, typ, optional=False, where=""):
                          f"{_TRUE_NAMES[typ]}" + (" or none" if optional else ""))
     if typ == "float" and not math.isfinite(float(value)):
         raise InputError(f"{_where(where)}{key} = {value!r}: must be finite")
+    if isinstance(value, np.generic):  # numpy scalars (a grid or script's arrays) as plain Python numbers
+        return {"bool": bool, "int": int, "float": float}.get(typ, lambda v: v)(value)
     return value
 
 

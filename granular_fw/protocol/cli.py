@@ -182,7 +182,20 @@ def _locked_run(args, run):
         if removed:
             print(f"removed {len(removed)} temporary file(s) an interrupted run left: "
                   f"{', '.join(p.name for p in removed)}", file=sys.stderr, flush=True)
-        return run()
+        try:
+            return run()
+        except KeyboardInterrupt as exc:  # stopped before the stages stepped: say what is on disk
+            if getattr(exc, "detail", ""):
+                raise
+            import os
+            import signal
+
+            from ..interrupt import Interrupted
+
+            ckpt = args.out + ".ckpt"
+            kept = (f"the checkpoint {ckpt} from an earlier segment is kept; rerun the same command to resume"
+                    if os.path.exists(ckpt) else "nothing was kept (no checkpoint yet)")
+            raise Interrupted(getattr(exc, "signum", signal.SIGINT), kept) from None
 
 
 # T19 tested Eq. 33's independence of xi_crit over xi_crit / r0 = 2 A / 0.1 um to 32 A / 0.1 um (their Fig. 8)

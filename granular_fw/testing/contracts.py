@@ -31,9 +31,9 @@ Checks (each can fail; the assertion message says what broke):
   forces; a rigid rotation plus translation of the scene rotates them.
 * ``test_seeded_contact_rounding``: a contact seeded at d = 2 r0 behaves the same whether d rounds to
   just below or just above 2 r0.
-* ``test_dissipation_monotone_collisions`` / ``_clusters``: every dissipation channel is >= 0 and
-  never decreases, checked every step (random approach velocities, impact parameters, spins; random
-  clusters).
+* ``test_dissipation_monotone_collisions`` / ``_clusters`` / ``_head_on``: every dissipation channel is
+  >= 0 and never decreases, checked every step (random approach velocities, impact parameters, spins;
+  random clusters; head-on collisions at ``head_on_speeds`` x ``velocity_scale`` from several gaps).
 * ``test_ledger_closure``: on an oblique, spinning two-body collision with every effect on, the
   ledger closes to ``closure_tolerance`` and the error falls at least ``closure_order_ratio`` times
   when dt halves (it is Verlet's O(dt^2) shadow error, not a bookkeeping leak); random collisions
@@ -53,6 +53,7 @@ The checks from ``test_declarations`` to ``test_seeded_contact_rounding`` are in
 
 from __future__ import annotations
 
+import math
 import os
 from typing import ClassVar
 
@@ -134,6 +135,10 @@ class ContactModelContract(ForceChecks):
     momentum_tolerance: ClassVar[float] = 1e-11
     bad_parameters: ClassVar[tuple] = ()
     derandomize: ClassVar[bool] = True
+    #: relative speeds of ``test_dissipation_head_on``, in units of ``velocity_scale``
+    head_on_speeds: ClassVar[tuple] = (0.25, 1.0, 2.5, 5.0)
+    #: their starting gaps [r0]: where within a step the contact is made and broken
+    head_on_gaps: ClassVar[tuple] = (0.002, 0.0131, 0.0377)
 
     # ------------------------------------------------------------------ fixtures
     @pytest.fixture
@@ -198,6 +203,36 @@ class ContactModelContract(ForceChecks):
             self._check_monotone(model, sim)
 
         check()
+
+    def head_on_collision(self, model, speed, gap) -> Cluster:
+        """Two monomers ``gap`` r0 apart along x approaching head-on at relative speed ``speed`` [m/s]."""
+        r0 = model.radius
+        x = np.array([[-r0 * (1.0 + 0.5 * gap), 0.0, 0.0], [r0 * (1.0 + 0.5 * gap), 0.0, 0.0]])
+        v = np.array([[0.5 * speed, 0.0, 0.0], [-0.5 * speed, 0.0, 0.0]])
+        return Cluster(x, v, np.zeros((2, 3)), np.zeros((0, 2), dtype=np.int64))
+
+    def test_dissipation_head_on(self, model):
+        """Head-on collisions at ``head_on_speeds`` x ``velocity_scale`` from ``head_on_gaps``: every
+        dissipation channel >= 0 and never decreasing, at every step, through contact, rebound or capture.
+        The random examples alone let an elastic Hertz law pass whose make/break booking drove
+        ``dissipated_normal`` to -6e-6 of the kinetic energy at 1 m/s and -1.9e-4 at 5 m/s (issue 29)."""
+        import warnings
+
+        from ..checks import ModelValidityWarning, NumericalResolutionWarning
+
+        dt = model.default_dt()
+        for f in self.head_on_speeds:
+            v = f * self.velocity_scale
+            for gap in self.head_on_gaps:
+                steps = int(min(20_000, math.ceil((gap * model.radius / v + 40.0 * model.collision_time()) / dt)))
+                with warnings.catch_warnings():  # the speeds probe the model's range on purpose
+                    warnings.simplefilter("ignore", ModelValidityWarning)
+                    warnings.simplefilter("ignore", NumericalResolutionWarning)
+                    sim = self.simulate(model, self.head_on_collision(model, v, gap), steps, probe_every=1)
+                try:
+                    self._check_monotone(model, sim)
+                except AssertionError as exc:
+                    raise AssertionError(f"head-on collision at {v:.3g} m/s from a gap of {gap:g} r0: {exc}") from None
 
     def test_dissipation_monotone_clusters(self, model):
         @self.hypothesis_settings()
