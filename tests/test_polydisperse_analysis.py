@@ -235,6 +235,24 @@ def test_exports_carry_radii(poly, tmp_path):
     np.testing.assert_allclose(np.array(block.split(), float), poly.radii * 1e9, rtol=1e-14)
 
 
+def test_render_draws_each_radius(tmp_path):
+    """Two spheres r and 3r side by side: the rendered big one covers ~9 times the pixels of the small one."""
+    pytest.importorskip("matplotlib")
+    from granular_fw.aggregates.render import _zbuffer
+
+    px, py, pz = np.array([20.0, 60.0]), np.array([40.0, 40.0]), np.zeros(2)
+    depth, _ = _zbuffer(px, py, pz, np.array([5.0, 15.0]), 100, 80)
+    hit = np.isfinite(depth)
+    small, big = hit[:, :35].sum(), hit[:, 40:].sum()
+    assert big / small == pytest.approx(9.0, rel=0.05)
+    agg = generate_bcca(64, R0, seed=1, radius_sigma=0.5)
+    from granular_fw.aggregates.render import render_aggregate
+
+    out = tmp_path / "p.png"
+    render_aggregate(agg, out, size_px=200, dpi=50)
+    assert out.stat().st_size > 1000
+
+
 def test_equal_radii_aggregate_unchanged_api():
     a = Aggregate(positions=np.zeros((2, 3)) + [[0, 0, 0], [2e-7, 0, 0]], radius=R0, contacts=[[0, 1]])
     assert a.radii is None and not a.polydisperse

@@ -158,7 +158,9 @@ def render_aggregate(
     ax.set_ylabel("screen y [\u00b5m]")
     if title is None:
         title = (
-            f"{agg.method.upper()}  N = {agg.n}, r0 = {r0 * 1e6:.3g} \u00b5m"
+            f"{agg.method.upper()}  N = {agg.n}, "
+            + (f"median r = {r0 * 1e6:.3g} \u00b5m, \u03c3(ln r) = {np.std(np.log(agg.radii)):.2f}" if agg.polydisperse
+               else f"r0 = {r0 * 1e6:.3g} \u00b5m")
             + (f", seed {agg.seed}" if agg.seed is not None else "")
             + (f", {agg.material}" if agg.material else "")
         )
