@@ -12,6 +12,8 @@ import os
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
@@ -106,6 +108,22 @@ def test_extreme_radius_ratio(method):
     assert agg.radius == R0  # the median
     _check_structure(agg)
     np.testing.assert_array_equal(np.sort(agg.radii), np.sort(radii))
+
+
+@settings(max_examples=30, deadline=None)
+@given(k=st.integers(1, 6), seed=st.integers(0, 2**32 - 1), bpca=st.booleans(),
+       logr=st.lists(st.floats(-3.0, 3.0), min_size=64, max_size=64))
+def test_random_radii_touch_and_never_overlap(k, seed, bpca, logr):
+    """Any radii (ratios up to e^6 ~ 400 between monomers), any seed: a connected tree, every contact at
+    r_i + r_j, no overlapping pair."""
+    n = 1 << k
+    radii = R0 * np.exp(np.asarray(logr[:n]))
+    gen = generate_bpca if bpca else generate_bcca
+    agg = gen(n, None, seed=seed, radii=radii)
+    if agg.radii is None:  # all equal: the monodisperse aggregate
+        assert np.all(radii == radii[0])
+        return
+    _check_structure(agg)
 
 
 def test_bcca_hierarchy_with_radii():
