@@ -69,7 +69,9 @@ def test_spanning_cap_is_validated():
     with pytest.raises(ValueError, match="spanning_speed_ratio"):
         TensileConfig(spanning_speed_ratio=-0.1)
     assert TensileConfig(spanning_speed_ratio=None).spanning_speed_ratio is None
-    assert np.isclose(TensileConfig(spanning_speed_ratio="0.3").spanning_speed_ratio, 0.3)
+    assert np.isclose(TensileConfig(spanning_speed_ratio=0.3).spanning_speed_ratio, 0.3)
+    with pytest.raises(ValueError, match="spanning_speed_ratio"):  # strict types (issue 29): no quoted numbers
+        TensileConfig(spanning_speed_ratio="0.3")
 
 
 def test_predicted_steps_left_match_the_run():

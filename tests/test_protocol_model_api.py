@@ -156,16 +156,19 @@ def test_default_law_keeps_digests_and_sweep_hashes():
     # the compression's spanning cap (default 0.3 since issue 11) and the stop rule on averaging windows
     # (stop_phi_change 0.1 since ce42f8b) change the run, hence its digest; with both off (None, the old
     # behaviour) digests and run names are the old ones
-    old = dict(spanning_speed_ratio=None, stop_phi_change=None)
+    # issue 24: v_b's default ratio 0.2 is now "auto" (None: min(0.2 c_s,eff, 0.3 v_break)) and the compression
+    # has a breaking-speed cap (None: off); with both at the old behaviour the names are the old ones
+    old = dict(spanning_speed_ratio=None, stop_phi_change=None, boundary_speed_ratio=0.2, compression_breaking_ratio=None)
     assert TensileConfig().digest() != "c51b420bdf73a59c"
     assert TensileConfig(spanning_speed_ratio=None).digest() != "c51b420bdf73a59c"
     assert TensileConfig(**old).digest() == "c51b420bdf73a59c"
     assert TensileConfig(n=64, seed=3, phi_init=0.2, **old).digest() == "ce8c5aceccec5b13"
     r = expand({"seeds": [1], "n": 64, "radius": 1e-7, "phi_init": 0.2, "spanning_speed_ratio": "none",
-                "stop_phi_change": "none"})[0]
+                "stop_phi_change": "none", "boundary_speed_ratio": 0.2, "compression_breaking_ratio": "none"})[0]
     assert (run_hash(r), state_hash(r)) == ("017d3d2cd3064cc0", "281bbc2fd9200964")
     # the stop rule is a stretch setting: the compressed state, and its hash, are the same under both rules
-    r_new = expand({"seeds": [1], "n": 64, "radius": 1e-7, "phi_init": 0.2, "spanning_speed_ratio": "none"})[0]
+    r_new = expand({"seeds": [1], "n": 64, "radius": 1e-7, "phi_init": 0.2, "spanning_speed_ratio": "none",
+                    "boundary_speed_ratio": 0.2, "compression_breaking_ratio": "none"})[0]
     assert run_hash(r_new) != run_hash(r) and state_hash(r_new) == state_hash(r)
     assert run_hash(expand({"seeds": [1], "n": 64, "radius": 1e-7, "phi_init": 0.2})[0]) != run_hash(r)
     d = expand({"seeds": [1], "n": 64, "radius": 1e-7, "phi_init": 0.2, "contact_model": "dmt_mindlin"})[0]
@@ -193,7 +196,8 @@ def test_jkr_default_run_unchanged(tmp_path):
     with a worktree of it; a change of the engine's arithmetic must update these numbers, saying why)."""
     from granular_fw.physics import sound_speed_eq10, tensile_strength_eq33
 
-    res = run_tensile(TensileConfig(**SMALL), out=str(tmp_path / "t.h5md"), plots=False)
+    # compression_breaking_ratio=None: without issue 24's breaking-speed cap, which binds here (phi_init = 0.25)
+    res = run_tensile(TensileConfig(**SMALL, compression_breaking_ratio=None), out=str(tmp_path / "t.h5md"), plots=False)
     ice = gf.material("ice")
     assert res["sound_speed_m_s"] == pytest.approx(float(sound_speed_eq10(ice, res["phi_init"])), rel=1e-15)
     assert res["eq33_prediction_Pa"] == float(tensile_strength_eq33(ice, res["phi_init"]))

@@ -140,6 +140,15 @@ ROWS = {
 }
 
 
+def _breaking_speed(m):
+    """sqrt(2 E_break / m0), E_break = 1.5425853 F_c delta_c (W07 Eq. 18), from the material's own numbers."""
+    R = m.radius / 2
+    e_star = m.youngs_modulus / (2 * (1 - m.poisson_ratio**2))
+    a0 = (9 * math.pi * m.surface_energy * R**2 / e_star) ** (1 / 3)
+    f_c, d_c = 3 * math.pi * m.surface_energy * R, a0**2 / (2 * 6 ** (1 / 3) * R)
+    return math.sqrt(2 * 1.5425853 * f_c * d_c / (4 / 3 * math.pi * m.radius**3 * m.density))
+
+
 @pytest.mark.parametrize("row", ROWS)
 def test_default_stretch_speed_follows_the_sound_speed(row):
     cfg = TensileConfig(**ROWS[row])
@@ -148,10 +157,14 @@ def test_default_stretch_speed_follows_the_sound_speed(row):
     m = cfg.model().material
     e_roll = 6 * math.pi**2 * m.surface_energy * m.radius * m.critical_rolling_displacement
     assert cs == pytest.approx(math.sqrt(e_roll / (m.density * m.radius**3)) * cfg.phi_init, rel=1e-12)
-    assert cfg.resolved_boundary_speed() == pytest.approx(0.2 * cs, rel=1e-12)
+    # ... held to 0.3 of the breaking speed sqrt(2 E_break / m0), E_break = 1.5426 F_c delta_c (W07), issue 24
+    v_break = _breaking_speed(m)
+    want = min(0.2 * cs, 0.3 * v_break)
+    assert cfg.resolved_boundary_speed() == pytest.approx(want, rel=1e-12)
+    assert cfg.boundary_speed_rule()[1] == ("sound speed" if 0.2 * cs <= 0.3 * v_break else "breaking speed")
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # the default is quasi-static: no warning
-        assert cfg.check() == pytest.approx(0.2)
+        assert cfg.check() == pytest.approx(want / cs)
     # a given v_b overrides; at or above c_s,eff it is refused naming both speeds
     with pytest.raises(DynamicStretchError, match=r"v_b = .* at or above .* c_s,eff = "):
         TensileConfig(**ROWS[row], boundary_speed=1.01 * cs).check()

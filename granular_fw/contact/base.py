@@ -34,6 +34,17 @@ from typing import ClassVar
 import attrs
 
 
+class MissingScaleError(NotImplementedError, ValueError):
+    """A contact law gives no value for a scale a protocol needs (t_c, c_s,eff, ...); the message names the
+    method to write. A ValueError too, so the command line reports it as a setting it cannot run, not a bug."""
+
+
+def missing_scale(law, method: str, why: str) -> MissingScaleError:
+    return MissingScaleError(
+        f"{type(law).__name__} gives no {method}: {why}. Write {method} "
+        f"(docs/write_a_contact_law.md, 'The protocol's scales'), or run another law")
+
+
 class ContactModel(abc.ABC):
     """Base of every contact law. Subclass it (attrs frozen), declare the ClassVars, implement the
     abstract methods. See ``docs/write_a_contact_law.md``."""
@@ -98,14 +109,26 @@ class ContactModel(abc.ABC):
         ``phi``: the default stretching speed is a fraction of it, and the compression face, the relax
         length and the refusal of a dynamic stretch are measured in it. A law should err slow (a scale too
         fast would call a dynamic run quasi-static; one too slow only costs steps)."""
-        raise NotImplementedError(f"{type(self).__name__} gives no network_sound_speed(phi): the tensile "
-                                  "protocol needs it for v_b, the compression cap and the relax length")
+        raise missing_scale(self, "network_sound_speed(phi) [m/s]",
+                            "the tensile protocol needs it for v_b, the compression cap and the relax length")
 
     def contact_breaking_energy(self) -> float | None:
         """The work to pull one contact apart from equilibrium [J] (JKR-DT: 1.54 F_c delta_c, W07), or None.
         The compression calls itself not static when the kinetic energy per monomer of a spanning
         network exceeds it (``Compress.STATIC_KINETIC_RATIO``): such a network breaks its own contacts."""
         return None
+
+    def breaking_speed(self) -> float | None:
+        """v_break = sqrt(2 E_break / m0) [m/s], the speed at which a monomer carries the energy that breaks one
+        contact (``contact_breaking_energy``), or None where the law gives none. The default stretching
+        speed and the compression face once the network spans are held to fractions of it."""
+        e = self.contact_breaking_energy()
+        if not e:
+            return None
+        if not (math.isfinite(e) and e > 0):
+            raise ValueError(f"{type(self).__name__}.contact_breaking_energy() must be a finite energy > 0 [J] "
+                             f"(or None), got {e!r}")
+        return math.sqrt(2.0 * e / float(self.mass))
 
     def tensile_strength_prediction(self, phi) -> float | None:
         """A closed-form tensile strength [Pa] at ``phi`` to compare P_max with (JKR-DT: T19 Eq. 33), or

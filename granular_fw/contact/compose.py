@@ -31,7 +31,8 @@ import attrs
 from numba import njit
 
 from ..materials import Material, derived, material as _preset
-from .base import ContactModel
+from . import scales
+from .base import ContactModel, missing_scale
 
 SLOTS = ("normal", "damping", "tangential", "rolling", "twisting")
 #: the composer's shared body-fixed contact pointers (W07): present when a pointer part is declared
@@ -157,6 +158,20 @@ class NormalPart(Part):
     @classmethod
     def frequency(cls, model):
         return math.sqrt(2.0 * cls.stiffness(model) / model.mass)
+
+    @classmethod
+    def collision_time(cls, model) -> float:
+        """t_c = sqrt((m0/2) / k_eq) [s], 1/omega_0 of the pair's normal oscillation about equilibrium, k_eq =
+        ``stiffness`` (T19 Eq. 6 is this for JKR, its 0.95 rounding 0.9536; the DMT plugin's t_c)."""
+        try:
+            k = cls.stiffness(model)
+        except NotImplementedError:
+            raise missing_scale(model, f"{cls.__name__}.stiffness(model) (dF_N/d delta at equilibrium [N/m])",
+                                "the collision time t_c = sqrt((m0/2) / k_eq) sets the time step 0.1 t_c and "
+                                "the compression rate C_v / t_c") from None
+        if not (math.isfinite(k) and k > 0):
+            raise ValueError(f"{cls.__name__}.stiffness(model) must be a finite stiffness > 0 [N/m], got {k!r}")
+        return math.sqrt(0.5 * model.mass / k)
 
     @classmethod
     def _check(cls):
@@ -340,12 +355,43 @@ class ComposedContactModel(ContactModel):
         return self.normal.interaction_range(self)
 
     def default_dt(self):
-        """0.1 t_c of the material."""
-        return 0.1 * self.constants.collision_time
+        """0.1 t_c, t_c this law's own (``collision_time``)."""
+        return 0.1 * self.collision_time()
 
     def max_stable_dt(self):
         """1/omega of the stiffest mode any part declares (velocity Verlet needs omega dt < 2)."""
         return 1.0 / max(p.frequency(self) for p in self.parts().values())
+
+    # --- the protocol's scales, from the parts (contact/scales.py measures them on the law's own roles) ---
+    def collision_time(self):
+        """t_c of the normal part: sqrt((m0/2) / k_eq) (``NormalPart.collision_time``)."""
+        return self.normal.collision_time(self)
+
+    def rolling_barrier_energy(self) -> float | None:
+        """E_roll = (pi/2) r0 F_roll [J], F_roll the rolling part's yield force read from its torque role
+        (``scales.rolling_barrier``; T19 Eq. 1 for the W07 spring), or None without a yielding rolling part."""
+        return scales.rolling_barrier(self)
+
+    def network_sound_speed(self, phi):
+        """T19 Eq. 10 with this law's own rolling barrier: c_s,eff = sqrt(E_roll / (rho r0^3)) phi."""
+        e = self.rolling_barrier_energy()
+        if e is None:
+            raise missing_scale(self, "network_sound_speed(phi) [m/s]",
+                                "T19 Eq. 10 takes the barrier of the network's softest restructuring mode, "
+                                "rolling, and this law has no rolling part that yields; the tensile protocol "
+                                "needs c_s,eff for v_b, the compression cap and the relax length")
+        return math.sqrt(e / (self.density * self.radius**3)) * phi
+
+    def contact_breaking_energy(self):
+        """The work to pull one contact apart from equilibrium along the normal part's roles [J]
+        (``scales.pull_off``), or None where the normal part has no attraction."""
+        got = scales.pull_off(self)
+        return None if got is None else got[0]
+
+    def pull_off_force(self) -> float | None:
+        """The largest attraction along that path [N] (JKR: F_c), or None."""
+        got = scales.pull_off(self)
+        return None if got is None else got[1]
 
     def param_values(self):
         r0 = self.radius

@@ -23,6 +23,7 @@ import math
 from typing import ClassVar
 
 import attrs
+import numpy as np
 
 from ..physics import compressive_strength_eq9, sound_speed_eq10, tensile_strength_eq33
 from .compose import ComposedContactModel
@@ -66,7 +67,7 @@ class JKRDominikTielens(ComposedContactModel):
 
     def default_dt(self):
         """0.1 t_c (model_spec A.4: T19's "0.7 t_c" is a slip; its 1.9e-11 s is 0.1 t_c)."""
-        return 0.1 * self.constants.collision_time
+        return 0.1 * self.collision_time()
 
     def max_stable_dt(self):
         """1/omega_slide, omega_slide = sqrt(7 k_s / m0): the stiffest single-contact mode (relative
@@ -76,29 +77,62 @@ class JKRDominikTielens(ComposedContactModel):
         return 1.0 / math.sqrt(7.0 * c.k_slide / c.mass)
 
     # --- the protocol's scales (ContactModel) -----------------------------------------------------
+    # The closed forms hold for T19's own parts. A subclass that replaces a part or overrides one of its
+    # roles gets the scale from its own roles instead (ComposedContactModel, contact/scales.py): a JKR-DT
+    # with 10x softer rolling has sqrt(10) x lower c_s,eff and 10x lower Eq. 9, not T19's.
+    @classmethod
+    def shipped(cls, slot) -> bool:
+        """True when ``slot`` holds JKR-DT's own part with JKR-DT's own roles (the closed forms apply)."""
+        part = getattr(JKRDominikTielens, slot)
+        if getattr(cls, slot) is not part:
+            return False
+        return all(cls.kernel(slot, r) is JKRDominikTielens.kernel(slot, r) for r in part.roles())
+
     def collision_time(self):
         """t_c = 0.95 r0^(7/6) rho^(1/2) / (gamma^(1/6) E*^(1/3)) (T19 Eq. 6, W07); 1.9365e-10 s for ice.
         It is 1/omega_0 of the normal oscillation about equilibrium, omega_0^2 = k_eq / (m0/2) with
-        k_eq = 1.2 E* a0: sqrt(m0 / (2.4 E* a0)) has the prefactor 0.9536 (0.4 % above Eq. 6's 0.95)."""
-        return self.constants.collision_time
+        k_eq = 1.2 E* a0: sqrt(m0 / (2.4 E* a0)) has the prefactor 0.9536 (0.4 % above Eq. 6's 0.95).
+        Another normal part: its own sqrt((m0/2) / k_eq)."""
+        if type(self).shipped("normal"):
+            return self.constants.collision_time
+        return super().collision_time()
+
+    def rolling_barrier_energy(self):
+        """E_roll = 6 pi^2 gamma r0 xi_crit (T19 Eq. 1) with T19's rolling; else measured from the roles."""
+        if type(self).shipped("rolling"):
+            return self.constants.rolling_energy
+        return super().rolling_barrier_energy()
 
     def network_sound_speed(self, phi):
         """c_s,eff = sqrt(E_roll / (rho r0^3)) phi, E_roll = 6 pi^2 gamma r0 xi_crit (T19 Eq. 10 and Eq. 1):
-        a network whose softest restructuring mode is rolling; 21.77 phi m/s for ice."""
-        return float(sound_speed_eq10(self.material, phi))
+        a network whose softest restructuring mode is rolling; 21.77 phi m/s for ice. Another rolling part
+        or role: Eq. 10 with its own E_roll (``rolling_barrier_energy``)."""
+        if type(self).shipped("rolling"):
+            return float(sound_speed_eq10(self.material, phi))
+        return super().network_sound_speed(phi)
 
     def contact_breaking_energy(self):
         """E_break = 1.54 F_c delta_c (W07 Eq. 18 with the JKR hysteresis; 6.1e-17 J for ice, 1.2e-17 J for
-        silicate at r0 = 0.6 um)."""
-        return self.constants.breaking_energy
+        silicate at r0 = 0.6 um). Another normal part or role: measured along its own roles."""
+        if type(self).shipped("normal"):
+            return self.constants.breaking_energy
+        return super().contact_breaking_energy()
 
     def tensile_strength_prediction(self, phi):
-        """P_max = 0.12 F_c / r0^2 phi^1.8 (T19 Eq. 33); 8.96e3 Pa for ice at phi = 0.1."""
-        return tensile_strength_eq33(self.material, phi)
+        """P_max = 0.12 F_c / r0^2 phi^1.8 (T19 Eq. 33); 8.96e3 Pa for ice at phi = 0.1. Another normal part
+        or role: Eq. 33 with its own pull-off force."""
+        if type(self).shipped("normal"):
+            return tensile_strength_eq33(self.material, phi)
+        f = self.pull_off_force()
+        return None if f is None else 0.12 * f / self.radius**2 * np.asarray(phi, dtype=float) ** 1.8
 
     def compressive_strength_prediction(self, phi):
-        """P_comp = E_roll phi^3 / r0^3 (K13b; T19 Eq. 9 with T19's E_roll)."""
-        return compressive_strength_eq9(self.material, phi)
+        """P_comp = E_roll phi^3 / r0^3 (K13b; T19 Eq. 9 with T19's E_roll); with another rolling part or
+        role its own E_roll."""
+        if type(self).shipped("rolling"):
+            return compressive_strength_eq9(self.material, phi)
+        e = self.rolling_barrier_energy()
+        return None if e is None else e * np.asarray(phi, dtype=float) ** 3 / self.radius**3
 
 
 # per-contact history columns, by name

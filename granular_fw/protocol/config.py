@@ -20,7 +20,15 @@ from .scene import COMPRESSION_STARTS
 #: keys added after runs were named by their digest: left out of it at these defaults, so a checkpoint of an
 #: older run of the same settings still resumes
 LATE_KEYS = {"contact_model": "jkr_dt", "model_options": {}, "spanning_speed_ratio": None, "stop_phi_change": None,
-             "radius_sigma": 0.0, "radii_file": None}
+             "radius_sigma": 0.0, "radii_file": None, "compression_breaking_ratio": None}
+
+#: the default stretching speed (``boundary_speed_ratio`` None): v_b = min(0.2 c_s,eff(phi_init), 0.3 v_break),
+#: v_break = sqrt(2 E_break / m0) of the law. 0.2 c_s,eff: halving it to 0.1 leaves P_max unchanged (ice);
+#: 0.3 v_break: every silicate series at <= 0.39 v_break converged in v_b, 0.63 v_break reads 7 % low
+#: (docs/results.md, "Fig. 11"); both stay inside the run's own checks (0.3 c_s,eff, Stretch.BREAKING_SPEED_RATIO
+#: = 0.5 v_break). Fiducial ice: 0.2 c_s,eff = 0.08 v_break, so v_b is 0.2 c_s,eff as before.
+DEFAULT_SOUND_RATIO = 0.2
+DEFAULT_BREAKING_RATIO = 0.3
 
 
 def _in(lo, hi, what, unit="", open_lo=True):
@@ -68,10 +76,13 @@ class TensileConfig:
     # T19's fiducial phi_init
     phi_init: float = attrs.field(default=0.1, converter=float, validator=_in(0, 0.6, "phi_init"))
     # v_b: None = boundary_speed_ratio x c_s,eff(phi_init) of the law (JKR-DT: T19 Eq. 10 of this material,
-    # r0, gamma and xi_crit); 0.2 gives the same P_max as 0.1 (docs/tensile.md, "Defaults that follow the physics")
+    # r0, gamma and xi_crit), or with that None too ("auto") min(0.2 c_s,eff, 0.3 v_break) (DEFAULT_*_RATIO)
     boundary_speed: float | None = attrs.field(
         default=None, converter=attrs.converters.optional(float), validator=attrs.validators.optional(_in(0, 100, "v_b", "m/s")))
-    boundary_speed_ratio: float = attrs.field(default=0.2, converter=float, validator=_in(0, 1, "v_b / c_s,eff"))
+    # a number: v_b = that x c_s,eff exactly, as in every run before issue 24 (which resolved the default to 0.2)
+    boundary_speed_ratio: float | None = attrs.field(
+        default=None, converter=attrs.converters.optional(float),
+        validator=attrs.validators.optional(_in(0, 1, "v_b / c_s,eff")))
     # permit v_b >= c_s,eff; strictly a boolean: bool("false") is True (issue 29)
     allow_dynamic: bool = attrs.field(default=False, converter=strict_bool)
     compression_rate: float = attrs.field(default=1e-4, converter=float, validator=_in(0, 1e-2, "C_v"))
@@ -83,6 +94,12 @@ class TensileConfig:
     spanning_speed_ratio: float | None = attrs.field(
         default=0.3, converter=attrs.converters.optional(float),
         validator=attrs.validators.optional(_in(0, 10, "beta_s (spanning_speed_ratio)")))
+    # ... and, once the network spans, below this x the law's breaking speed v_break = sqrt(2 E_break / m0)
+    # (None: no such cap, the runs before issue 24): the kinetic criterion of Compress as a cap on the face,
+    # static up to 0.31 v_break in every silicate compression measured (docs/tensile.md, "Settings")
+    compression_breaking_ratio: float | None = attrs.field(
+        default=0.25, converter=attrs.converters.optional(float),
+        validator=attrs.validators.optional(_in(0, 10, "compression_breaking_ratio (face speed / v_break)")))
     # "first_contact": start at the smallest cube where no periodic image interacts yet (scene.py)
     compression_start: str = attrs.field(default="first_contact")
     # steps at fixed box between compression and stretch; None: half a sound crossing L0 / (2 c_s,eff),
@@ -157,10 +174,23 @@ class TensileConfig:
         return float(self.model().network_sound_speed(self.phi_init if phi_init is None else phi_init))
 
     def resolved_boundary_speed(self, phi_init: float | None = None) -> float:
-        """v_b [m/s]: the given one, or boundary_speed_ratio x c_s,eff(phi_init)."""
+        """v_b [m/s]: the given one, boundary_speed_ratio x c_s,eff(phi_init), or with both None
+        min(0.2 c_s,eff(phi_init), 0.3 v_break) of the law (v_break = sqrt(2 E_break / m0); c_s,eff alone
+        for a law without a breaking energy)."""
+        return self.boundary_speed_rule(phi_init)[0]
+
+    def boundary_speed_rule(self, phi_init: float | None = None) -> tuple[float, str]:
+        """(v_b [m/s], what set it: "given", "ratio", "sound speed" or "breaking speed")."""
         if self.boundary_speed is not None:
-            return float(self.boundary_speed)
-        return self.boundary_speed_ratio * self.sound_speed(phi_init)
+            return float(self.boundary_speed), "given"
+        if self.boundary_speed_ratio is not None:
+            return self.boundary_speed_ratio * self.sound_speed(phi_init), "ratio"
+        model = self.model()
+        v = DEFAULT_SOUND_RATIO * float(model.network_sound_speed(self.phi_init if phi_init is None else phi_init))
+        v_break = model.breaking_speed()
+        if v_break is not None and DEFAULT_BREAKING_RATIO * v_break < v:
+            return DEFAULT_BREAKING_RATIO * v_break, "breaking speed"
+        return v, "sound speed"
 
     def stress_window(self, dt: float, phi_init: float | None = None) -> int:
         """Steps per averaging window: 10^4 (T19 Fig. 3 left) or fewer, so that phi changes by at most

@@ -22,6 +22,7 @@ from ..observe.h5md import H5MDWriter
 from ..observe.ledger import EnergyLedger
 from ..observe.log import ThermoLog
 from ..observe.virial import VirialStress
+from ..engine import KERNEL_VERSION
 from .analysis import results as _results
 from .config import TensileConfig
 from .plots import plot_compression, plot_results
@@ -52,6 +53,8 @@ def write_state(sim, cfg: TensileConfig, path: str, phi_target: float) -> None:
             "config": json.dumps(_state_config(cfg)), "seed": int(cfg.seed),
             "compression_rate": float(cfg.compression_rate), "max_speed_ratio": float(cfg.max_speed_ratio),
             "spanning_speed_ratio": -1.0 if cfg.spanning_speed_ratio is None else float(cfg.spanning_speed_ratio),
+            "compression_breaking_ratio": (-1.0 if cfg.compression_breaking_ratio is None
+                                           else float(cfg.compression_breaking_ratio)),
             "compression_start": cfg.compression_start, "step": int(sim.step)})
     finally:
         sim.boundary.restore_motion(sim.box, motion)
@@ -148,6 +151,8 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5md", checkpoint_every:
                            compression_rate=float(state["compression_rate"]),
                            max_speed_ratio=float(state["max_speed_ratio"]),
                            spanning_speed_ratio=_optional_ratio(state.get("spanning_speed_ratio", -1.0)),
+                           # a state written before issue 24 was compressed without the breaking-speed cap
+                           compression_breaking_ratio=_optional_ratio(state.get("compression_breaking_ratio", -1.0)),
                            compression_start=str(state.get("compression_start", "isolated")))
     phi_s = None if state is None else float(state["phi"])
     cfg.check(phi_s)  # refuses v_b >= c_s,eff before any step
@@ -167,7 +172,8 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5md", checkpoint_every:
     stages = []
     if state is None:
         stages.append(Compress(targets=(cfg.phi_init,), rate=cfg.compression_rate, max_speed_ratio=cfg.max_speed_ratio,
-                               spanning_speed_ratio=cfg.spanning_speed_ratio))
+                               spanning_speed_ratio=cfg.spanning_speed_ratio,
+                               breaking_speed_ratio=cfg.compression_breaking_ratio))
     else:
         sim.restore(cfg.initial_state)
         vs.start_window(sim)  # the restored totals belong to the compression
@@ -227,6 +233,7 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5md", checkpoint_every:
             return {"interrupted_at_step": sim.step}
     wall = wall_before + time.perf_counter() - wall0
     results = _results(cfg, sim, stages, context, wall)
+    results["kernel_version"] = KERNEL_VERSION  # records of two formulations are never pooled (issue 24)
     writer.observe(sim)
     _write_observables(writer, vs, led)
     writer.parameters.update({"result." + k: v for k, v in results.items() if isinstance(v, (int, float, str))})
@@ -257,7 +264,7 @@ def run_compress(cfg: TensileConfig, targets, out="compress.h5", log_stream=None
     writer = H5MDWriter(out, every=10**9, energies=False, flush_every=10**9)
     sim = build_simulation(cfg, [vs, led, writer, log])
     stage = Compress(targets=tuple(targets), rate=cfg.compression_rate, max_speed_ratio=cfg.max_speed_ratio,
-                     spanning_speed_ratio=cfg.spanning_speed_ratio)
+                     spanning_speed_ratio=cfg.spanning_speed_ratio, breaking_speed_ratio=cfg.compression_breaking_ratio)
     context = {"virial": vs}
     states = {}
     # how static the compression was up to each target, under the names of a run's own results

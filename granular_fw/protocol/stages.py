@@ -41,7 +41,10 @@ class Compress(Protocol):
     optional sound-speed cap keeps the face speed |dL/dt|/2 below beta c_s,eff). ``spanning_speed_ratio``
     beta_s lowers the cap to min(beta, beta_s) once the contact network spans the box along all three
     axes: c_s,eff is the sound speed of a spanning network, so only then can the faces outrun the
-    network's response; before it the shrinking box only brings periodic images closer. At every target
+    network's response; before it the shrinking box only brings periodic images closer. Once it spans,
+    ``breaking_speed_ratio`` kappa also holds the face below kappa v_break, v_break = sqrt(2 E_break / m0) of
+    the law (``ContactModel.breaking_speed``): the kinetic criterion below (kinetic energy per monomer <=
+    E_break) as a cap, since a face at v_f drives ~m0 v_f^2 / 2 per monomer of affine motion. At every target
     filling factor the full state is snapshotted (``context["snapshot"](sim, phi)``), so one compression
     serves a whole phi_init sweep. Stops at the largest target."""
 
@@ -50,6 +53,7 @@ class Compress(Protocol):
     rate: float = attrs.field(default=1e-5, converter=float)  # C_v
     max_speed_ratio: float | None = 1.0  # beta; None: constant C_v
     spanning_speed_ratio: float | None = None  # beta_s, the cap once the network spans; None: beta throughout
+    breaking_speed_ratio: float | None = None  # kappa: face <= kappa v_break once the network spans; None: no such cap
     grid: int = attrs.field(default=100, validator=_pos_int)
     reached: list = attrs.field(factory=list)
     start_step: int = 0
@@ -75,18 +79,31 @@ class Compress(Protocol):
             raise ValueError(f"compression rate C_v must be > 0, got {value!r}")
 
     @staticmethod
-    def strain_rate_law(model, phi, edge, rate, beta):
-        """|dln L/dt| = min(C_v / t_c, 2 beta c_s,eff(phi) / L): K13b's constant rate C_v, with the face speed
-        capped at beta c_s,eff (T19 Eq. 10; beta None: no cap). The stage, its ETA and the presets' step
-        prediction all use this one law."""
+    def strain_rate_law(model, phi, edge, rate, beta, face_cap=None):
+        """|dln L/dt| = min(C_v / t_c, 2 beta c_s,eff(phi) / L, 2 face_cap / L): K13b's constant rate C_v,
+        with the face speed capped at beta c_s,eff (T19 Eq. 10; beta None: no cap) and at ``face_cap`` [m/s]
+        (None: none). The stage, its ETA and the presets' step prediction all use this one law."""
         r = rate / model.collision_time()
         if beta is not None:
             r = min(r, 2.0 * beta * float(model.network_sound_speed(phi)) / edge)
+        if face_cap is not None:
+            r = min(r, 2.0 * face_cap / edge)
         return r
 
+    @staticmethod
+    def breaking_face_cap(model, breaking_speed_ratio, spanning):
+        """kappa v_break [m/s] once the network spans (None before it, without kappa, or for a law without a
+        breaking energy)."""
+        if breaking_speed_ratio is None or not spanning:
+            return None
+        v_break = model.breaking_speed()
+        return None if v_break is None else breaking_speed_ratio * v_break
+
     def _strain_rate(self, sim):
-        beta = self.cap(self.max_speed_ratio, self.spanning_speed_ratio, self.spanning_phi > 0)
-        return self.strain_rate_law(sim.model, sim.filling_factor(), _edges(sim)[0], self.rate, beta)
+        spans = self.spanning_phi > 0
+        beta = self.cap(self.max_speed_ratio, self.spanning_speed_ratio, spans)
+        return self.strain_rate_law(sim.model, sim.filling_factor(), _edges(sim)[0], self.rate, beta,
+                                    self.breaking_face_cap(sim.model, self.breaking_speed_ratio, spans))
 
     @staticmethod
     def spanning_phi_estimate(n: int) -> float:
@@ -156,8 +173,9 @@ class Compress(Protocol):
                         f"compression: the kinetic energy per monomer is {k:.2g} x the contact breaking energy at "
                         f"phi = {sim.filling_factor():.3g} with a spanning network (above "
                         f"{self.STATIC_KINETIC_RATIO:g}): the compression is not static and breaks contacts "
-                        f"(lower the rate C_v: silicate is static from C_v = 5e-6 down, --compression-rate 2.5e-6 "
-                        f"in fig11_silicate, docs/results.md 'Fig. 11'; lower face-speed caps also work, at ~2x the cost)",
+                        f"(lower the face cap in units of the breaking speed, --compression-breaking-ratio, "
+                        f"{self.breaking_speed_ratio} here, or the rate C_v: silicate is static from C_v = 5e-6 down, "
+                        f"docs/results.md 'Fig. 11')",
                         PhysicsWarning, stacklevel=2)
         r = -self._strain_rate(sim)
         _set_rates(sim, strain=(r, r, r))
@@ -191,8 +209,10 @@ class Compress(Protocol):
         total = 0.0
         for q in range(points):
             p = phi * math.exp((q + 0.5) * h)
-            beta = self.cap(self.max_speed_ratio, self.spanning_speed_ratio, spans or p >= span_at)
-            total += h / (3.0 * self.strain_rate_law(sim.model, p, (v / p) ** (1.0 / 3.0), self.rate, beta))
+            now = spans or p >= span_at
+            beta = self.cap(self.max_speed_ratio, self.spanning_speed_ratio, now)
+            cap = self.breaking_face_cap(sim.model, self.breaking_speed_ratio, now)
+            total += h / (3.0 * self.strain_rate_law(sim.model, p, (v / p) ** (1.0 / 3.0), self.rate, beta, cap))
         return total / sim.dt
 
     def progress(self, sim):
@@ -352,7 +372,10 @@ class Stretch(Protocol):
 
     @property
     def quasi_static(self) -> bool:
-        return bool(self.speed_ratio <= self.quasi_static_ratio)
+        """v_b <= 0.3 c_s,eff and, where the law gives a breaking energy, v_b <= 0.5 v_break: a stretch that
+        either check warns about is not called quasi-static."""
+        fast_break = self.breaking_speed_ratio > self.BREAKING_SPEED_RATIO  # False for nan (no E_break)
+        return bool(self.speed_ratio <= self.quasi_static_ratio and not fast_break)
 
     def start(self, sim, context):
         from ..aggregates import percolates
@@ -376,10 +399,9 @@ class Stretch(Protocol):
         """c_s,eff (T19 Eq. 10) is set by the rolling energy; a contact pulled apart moves on the scale
         sqrt(2 E_break / m). Where E_roll >> F_c delta_c (silicate: 183, ice: 12) v_b = 0.2 c_s,eff can
         reach that scale, and the stretch then breaks contacts faster than the network can share the load."""
-        e_break = sim.model.contact_breaking_energy()
-        if not e_break:
+        v_break = sim.model.breaking_speed()
+        if v_break is None:
             return
-        v_break = math.sqrt(2.0 * e_break / float(sim.model.mass))
         self.breaking_speed_ratio = self.boundary_speed / v_break
         if self.breaking_speed_ratio > self.BREAKING_SPEED_RATIO:
             warnings.warn(

@@ -79,7 +79,7 @@ def _length(text: str) -> float:
 
 _DEFAULTS = {a.name: a.default for a in attrs.fields(AccuracyConfig)}
 #: optional settings with a non-None default that a grid may switch off with "none"
-OPTIONAL_CAPS = {"spanning_speed_ratio", "stop_phi_change"}
+OPTIONAL_CAPS = {"spanning_speed_ratio", "stop_phi_change", "compression_breaking_ratio"}
 
 
 def _coerce(key, value, where):

@@ -238,6 +238,13 @@ class DMTMindlin(ComposedContactModel):
     def default_dt(self):
         return 0.1 * self.collision_time()
 
+    def contact_breaking_energy(self):
+        """E_b = (8/5) F_a delta_eq [J]: the work to pull a contact apart quasi-statically from delta_eq to the
+        break at -delta_eq (F_N = F_H - F_a; (2/5) F_a delta_eq of Hertz work back, F_a delta_eq on each side
+        of touching). The kinetic check of the compression and the breaking-speed bounds of the defaults use
+        it (v_break = sqrt(2 E_b / m0) = 8.4 m/s for ice)."""
+        return 1.6 * self.adhesion_force * self.equilibrium_overlap
+
     def network_sound_speed(self, phi):
         """T19 Eq. 10, sqrt(E / (rho r0^3)) phi, E_roll -> E: rolling is free here, and loose networks of freely rolling
         spheres (coordination < 4) lack linear rigidity. Erring slow, E = min > 0 of E_t = (mu F_a)^2 / (2 k_t) (spring
