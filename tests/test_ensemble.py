@@ -199,7 +199,8 @@ def test_precision_adds_seeds_up_to_max_seeds_and_says_which(ensemble):
 def test_welch_and_the_n_table(tmp_path):
     """Welch's interval holds a known shift of two normal samples; the N table reads the ensemble JSONs,
     gives the bias against the largest N and the seeds a +-5 % CI needs."""
-    from granular_fw.protocol.ensemble import _summaries, n_table, write_json
+    from granular_fw.protocol.ensemble import _summaries, write_json
+    from granular_fw.protocol.ensemble_table import n_table
 
     rng = np.random.default_rng(5)
     x, y = rng.normal(1.0, 0.2, 40), rng.normal(0.8, 0.05, 10)
@@ -218,3 +219,17 @@ def test_welch_and_the_n_table(tmp_path):
     row = next(line for line in text.splitlines() if line.startswith("| 1024 "))
     assert f"{w['diff'] * -1:+.3f}" in row  # N = 1024 minus N = 16384
     assert f"| {stats.seeds_for(x.std(ddof=1) / x.mean(), 0.05)} |" in row
+
+
+def test_preset_ensemble_prediction_of_ci_and_wall_time():
+    """--accuracy P --seeds K --predict-only: CI half-width t(K-1) s_rel / sqrt(K), the seeds the preset's
+    target needs at that scatter, and ceil(K / workers) realizations of wall time per worker."""
+    from granular_fw.protocol import presets
+    from granular_fw.protocol.ensemble import predict_ensemble
+
+    cfg = presets.config("standard")
+    p = predict_ensemble(cfg, {"seed_scatter": 0.27, "wall_s": 100.0}, seeds=10, workers=4)
+    assert p["ci_target"] == presets.CI_TARGETS["standard"] == 0.10
+    assert p["ci_half_width"] == pytest.approx(2.26216 * 0.27 / math.sqrt(10), rel=1e-4)
+    assert p["seeds_for_target"] == stats.seeds_for(0.27, 0.10)
+    assert p["wall_s"] == 300.0 and p["core_s"] == 1000.0  # 10 seeds on 4 workers: 3 rounds

@@ -236,7 +236,11 @@ def _cmd_tensile(args):
     if args.accuracy:  # predicted wall time and P_max band, from docs/accuracy.md's study
         from .presets import announce
 
-        announce(cfg, calibrate_now=not args.no_calibration)
+        pred = announce(cfg, calibrate_now=not args.no_calibration)
+        if args.seeds is not None:  # the ensemble's CI and wall time from the same study (protocol/ensemble.py)
+            from .ensemble import format_ensemble_prediction
+
+            print(format_ensemble_prediction(cfg, pred, args.seeds, args.workers), flush=True)
         if args.predict_only:
             return 0
     if args.seeds is not None:  # an ensemble of seeds (protocol/ensemble.py)

@@ -261,6 +261,38 @@ def format_report(rep) -> str:
     return "\n".join(lines)
 
 
+def predict_ensemble(cfg, pred, seeds, workers=None) -> dict:
+    """Before an ensemble runs: its 95 % CI half-width t(0.975, K-1) s_rel / sqrt(K) at K seeds and the
+    seeds the preset's target (``presets.CI_TARGETS``) needs, both from the study's seed scatter s_rel at
+    this N (``pred["seed_scatter"]``, a few seeds: itself uncertain), and the wall time: ceil(K / workers)
+    realizations per worker at the predicted wall time of one (``presets.predict``)."""
+    from ..sweep.stats import t_quantile
+    from .presets import CI_TARGETS
+
+    workers = int(workers or os.cpu_count() or 1)
+    rel = pred.get("seed_scatter")
+    target = CI_TARGETS.get(getattr(cfg, "accuracy", None))
+    out = {"seeds": seeds, "workers": workers, "seed_scatter": rel, "ci_target": target,
+           "wall_s": math.ceil(seeds / workers) * pred["wall_s"], "core_s": seeds * pred["wall_s"]}
+    if rel:
+        out["ci_half_width"] = t_quantile(0.975, seeds - 1) * rel / math.sqrt(seeds) if seeds > 1 else math.inf
+        out["seeds_for_target"] = seeds_for(rel, target) if target else None
+    return out
+
+
+def format_ensemble_prediction(cfg, pred, seeds, workers=None) -> str:
+    p = predict_ensemble(cfg, pred, seeds, workers)
+    line = (f"  ensemble of {seeds} seeds on {p['workers']} workers: wall time ~{p['wall_s']:.0f} s "
+            f"({p['core_s'] / 3600:.2g} core-hours)")
+    if p.get("ci_half_width") is not None:
+        line += (f"; 95 % CI of mean P_max / Eq. 33 ~ +-{100 * p['ci_half_width']:.0f} % at the study's seed scatter "
+                 f"{100 * p['seed_scatter']:.0f} %")
+        if p.get("ci_target"):
+            line += (f"; the preset's target +-{100 * p['ci_target']:.0f} % needs ~{p['seeds_for_target']} seeds "
+                     f"({'met' if p['ci_half_width'] <= p['ci_target'] else 'not met'} by {seeds})")
+    return line
+
+
 def write_json(path, rep) -> None:
     from ..sweep.collect import _clean, atomic_write_json
 
@@ -320,58 +352,3 @@ def run_from_cli(args, cfg) -> int:
         print(f"wrote {args.json}")
     return 0 if rep["seeds_ok"] else 1
 
-
-def n_table(paths, target=0.05) -> str:
-    """The finite-size table of issue 25 item 4 from ensemble JSONs (one per N, same setting otherwise),
-    as markdown: per N the seeds, mean, s.d. and 95 % CI of P_max / Eq. 33 on both estimators and of
-    phi_peak / phi_init, the wall time per realization (compression + stretch), the bias of each estimator
-    against the largest N (Welch interval of the difference of the means), and the seeds and wall time a
-    +-``target`` CI would need at that N (``stats.seeds_for`` at the measured relative s.d.)."""
-    import json
-
-    from ..sweep.stats import welch
-
-    reps = []
-    for p in paths:
-        with open(p) as fh:
-            reps.append(json.load(fh))
-    reps.sort(key=lambda r: r["n"])
-    ref = reps[-1]
-
-    def vals(rep, key):
-        return [r[key] for r in rep["per_seed"] if r.get("status") == "ok" and r.get(key) is not None]
-
-    def ci(rep, key):
-        m, c = rep.get(f"mean_{key}"), rep.get(f"ci95_{key}") or [None, None]
-        return f"{_f(m, '.3f')} [{_f(c[0], '.3f')}, {_f(c[1], '.3f')}]"
-
-    head = ("| N | seeds ok / run | P_max / Eq. 33 (pinned) [95 % CI] | s.d. | fine [95 % CI] | s.d. | "
-            "phi_peak / phi_init [95 % CI] | wall per realization [s] | bias vs N = {ref} (pinned) | bias (fine) | "
-            f"seeds for +-{target:.0%} | wall for +-{target:.0%} [core-h] |")
-    lines = [head.format(ref=ref["n"]), "|" + "---|" * 12]
-    for rep in reps:
-        m, sd = rep.get("mean_ratio_to_eq33"), rep.get("sd_ratio_to_eq33")
-        need = seeds_for(sd / m, target) if isinstance(sd, (int, float)) and isinstance(m, (int, float)) and sd > 0 and m else None
-        wall = rep.get("mean_realization_wall_s")
-        bias = []
-        for key in ("ratio_to_eq33", "ratio_to_eq33_fine"):
-            w = welch(vals(ref, key), vals(rep, key))
-            bias.append("-" if rep is ref else f"{_f(w['diff'], '+.3f')} [{_f(w['ci'][0], '+.3f')}, {_f(w['ci'][1], '+.3f')}]")
-        lines.append(f"| {rep['n']} | {rep['seeds_ok']} / {rep['seeds_run']} | {ci(rep, 'ratio_to_eq33')} | {_f(sd, '.3f')} | "
-                     f"{ci(rep, 'ratio_to_eq33_fine')} | {_f(rep.get('sd_ratio_to_eq33_fine'), '.3f')} | "
-                     f"{ci(rep, 'phi_at_peak_over_phi_init')} | {_f(wall, '.0f')} | {bias[0]} | {bias[1]} | "
-                     f"{need if need else '-'} | {_f(need * wall / 3600 if need and wall else None, '.2f')} |")
-    lines.append(f"\nkernel versions: {sorted({r['kernel_version'] for r in reps})}; CI: {ref['ci_method']}; bias: "
-                 "Welch interval of the difference of the means (this N minus the largest)")
-    return "\n".join(lines)
-
-
-if __name__ == "__main__":  # python -m granular_fw.protocol.ensemble table FILE.json ... [--target 0.05]
-    import argparse
-
-    ap = argparse.ArgumentParser(prog="python -m granular_fw.protocol.ensemble")
-    ap.add_argument("what", choices=["table"])
-    ap.add_argument("files", nargs="+", help="ensemble JSONs of granular-fw tensile --seeds --json, one per N")
-    ap.add_argument("--target", type=float, default=0.05, help="relative CI half-width for the seed count column")
-    a = ap.parse_args()
-    print(n_table(a.files, a.target))

@@ -136,6 +136,11 @@ PRESETS = {
 }
 
 
+#: the 95 % CI half-width of mean P_max / Eq. 33 each preset aims at with ``--seeds`` (issue 25 item 6; the
+#: seed count follows from the study's seed scatter, ``ensemble.predict_ensemble``; docs/precision.md)
+CI_TARGETS = {"draft": 0.20, "standard": 0.10, "paper": 0.05}
+
+
 def names() -> list[str]:
     return list(PRESETS)
 
