@@ -510,3 +510,8 @@ def test_two_kernel_versions_are_never_pooled():
         check_kernels(rows)
     text = report(rows, n_boot=50)
     assert "=== kernel k1" in text and "=== kernel k2" in text
+    from granular_fw.sweep.fits import fit_c
+
+    with pytest.raises(KernelMixError, match="the runs of this fit mix kernel versions"):
+        fit_c(rows, n_boot=10)
+    assert fit_c([r for r in rows if "kernel_version" not in r], n_boot=10).n_seeds == 2

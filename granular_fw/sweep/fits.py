@@ -18,7 +18,7 @@ import math
 import attrs
 import numpy as np
 
-from .collect import format_cost, sweep_cost
+from .collect import check_kernels, format_cost, sweep_cost
 from .grid import config_keys
 
 # COARSE is the pinned estimator (protocol.analysis.ESTIMATOR: T19 section 2.5 read literally), FINE the other
@@ -51,8 +51,10 @@ class Estimate:
 
 
 def bootstrap(rows, stat, n_boot=1000, seed=20190415, level=0.95) -> dict:
-    """``stat(rows) -> {name: value}`` on the rows and on ``n_boot`` resamples of their seeds."""
+    """``stat(rows) -> {name: value}`` on the rows and on ``n_boot`` resamples of their seeds. Rows of two
+    kernel versions are refused (``collect.KernelMixError``): two formulations, two different draws."""
     rows = list(rows)
+    check_kernels(rows, "the runs of this fit")
     est = stat(rows)
     by_seed = {}
     for r in rows:
