@@ -284,3 +284,14 @@ def test_fig11_draws_the_slowest_series_and_each_speeds_ratio():
     lines = [np.asarray(c.lines[0].get_ydata(), float) for c in right.containers]
     assert [len(v) for v in lines] == [1, 3, 3] and np.allclose(lines[2], 0.5 * lines[1])
     plt.close("all")
+
+
+def test_error_bars_are_the_95_percent_ci_of_the_seed_mean():
+    """Issue 25: every figure's error bar is t(0.975, n-1) s.d. / sqrt(n), not the seed s.d.; one seed: none."""
+    import math
+
+    from granular_fw.figures import ci_half
+
+    assert ci_half((1.0, 0.2, 5)) == pytest.approx(2.77645 * 0.2 / math.sqrt(5), rel=1e-5)
+    assert ci_half((1.0, 0.2, 2)) == pytest.approx(12.7062 * 0.2 / math.sqrt(2), rel=1e-5)
+    assert ci_half((1.0, 0.0, 1)) == 0.0
