@@ -1,0 +1,124 @@
+"""Issue 29, signals: SIGINT and SIGTERM stop a run at the end of a chunk of steps, write its checkpoint,
+say what was kept and how to resume, and exit 130 / 143 -- every time, with the checkpoint intact (no
+`SystemError: CPUDispatcher(...) returned a result with an exception set` under repeated interrupts).
+
+The default suite sends 3 signals at random moments; the validation loop sends 22 and then checks that the
+resumed run ends bitwise equal to an uninterrupted one (~3 min).
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from granular_fw import interrupt
+from granular_fw.atomic import stale_temporaries
+from granular_fw.preflight import check_h5_file
+
+ARGS = [sys.executable, "-m", "granular_fw.cli", "tensile", "--n", "32", "--phi-init", "0.25",
+        "--compression-rate", "3e-4", "--v-b", "1.5", "--seed", "4", "--window", "1000", "--relax-steps", "0"]
+KEYS = ("tensile_strength_Pa", "tensile_strength_coarse_Pa", "phi_at_peak", "steps", "contacts_end")
+
+
+def _env():
+    return {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_WAIT_POLICY": "passive", "PYTHONUNBUFFERED": "1"}
+
+
+# ------------------------------------------------------------------------------------------ in-process
+def test_deferred_signal_stops_at_the_chunk_hook_with_a_checkpoint():
+    """Inside ``deferred()`` a first signal is only recorded; the chunk hook writes the checkpoint and
+    raises Interrupted(exit 130 / 143, what was kept); a second signal stops at once."""
+    saved = []
+
+    class Sim:
+        step = 700
+
+    for sig, code in ((signal.SIGINT, 130), (signal.SIGTERM, 143)):
+        hook = interrupt.chunk_hook(lambda sim, idx: saved.append((sim.step, idx)), "run.h5.ckpt")
+        with interrupt.deferred():
+            hook(Sim(), 1)  # nothing pending: nothing happens
+            os.kill(os.getpid(), sig)
+            time.sleep(0.01)
+            assert interrupt.pending() == sig
+            with pytest.raises(interrupt.Interrupted) as exc:
+                hook(Sim(), 1)
+        assert exc.value.exit_code == code and "checkpoint run.h5.ckpt written at step 700" in exc.value.detail
+        assert interrupt.pending() is None and saved[-1] == (700, 1)
+    with interrupt.deferred():
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.01)
+        with pytest.raises(interrupt.Interrupted):
+            os.kill(os.getpid(), signal.SIGINT)  # the second one: at once
+            time.sleep(0.01)
+    with pytest.raises(interrupt.Interrupted, match="no checkpoint was configured"):
+        with interrupt.deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.01)
+            interrupt.chunk_hook(None)(Sim(), 0)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+
+
+# ------------------------------------------------------------------------------------------ the loop
+def _interrupt_loop(tmp_path, signals, seed):
+    """Start the run, wait until it is under way (its first output line), send each signal after a random
+    delay (landing in BCCA, the kernel build, compression or stretch), and check the exit code, the message
+    and the checkpoint each time. Returns the output path."""
+    out = tmp_path / "run.h5"
+    ckpt = str(out) + ".ckpt"
+    rng = np.random.default_rng(seed)
+    sent = 0
+    for sig in signals:
+        proc = subprocess.Popen(ARGS + ["--out", str(out), "--checkpoint-every", "500"], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, env=_env())
+        first = proc.stdout.readline()  # printed after the handlers are installed and the inputs checked
+        assert first, proc.stderr.read()
+        time.sleep(float(rng.uniform(0.0, 4.0)))
+        if proc.poll() is not None:
+            break  # finished first
+        proc.send_signal(sig)
+        try:
+            _, err = proc.communicate(timeout=120)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            raise AssertionError("the run did not stop within 120 s of the signal")
+        code = {signal.SIGINT: 130, signal.SIGTERM: 143}[sig]
+        if proc.returncode == 0:  # it ended just before the signal
+            break
+        assert proc.returncode == code, err
+        name = signal.Signals(sig).name
+        assert f"granular-fw tensile: interrupted ({name})" in err and "Traceback" not in err, err
+        assert "SystemError" not in err and "internal error" not in err, err
+        assert ("rerun the same command to resume" in err) or ("nothing was kept" in err), err
+        if os.path.exists(ckpt):  # intact: HDF5, its layout and its checksum over data and attributes
+            check_h5_file(ckpt, "checkpoint", kind="checkpoint")
+        sent += 1
+    return out, sent
+
+
+def test_three_signals_at_random_moments(tmp_path):
+    out, sent = _interrupt_loop(tmp_path, [signal.SIGINT, signal.SIGTERM, signal.SIGINT], seed=29)
+    assert sent >= 2
+
+
+@pytest.mark.validation
+def test_twenty_interrupts_then_a_bitwise_resume(tmp_path):
+    """>= 20 SIGINTs (and 2 SIGTERMs) at random moments: exit 130 (143) each time with the checkpoint
+    intact; the rerun then ends bitwise equal to an uninterrupted run and leaves no temporary behind."""
+    ref = tmp_path / "ref.json"
+    subprocess.run(ARGS + ["--out", str(tmp_path / "ref.h5"), "--json", str(ref)], check=True, capture_output=True,
+                   env=_env())
+    sigs = [signal.SIGINT] * 10 + [signal.SIGTERM] + [signal.SIGINT] * 10 + [signal.SIGTERM]
+    # short delays: many signals land while the run is still early, so the loop outlasts the run
+    out, sent = _interrupt_loop(tmp_path, sigs, seed=2029)
+    assert sent >= 20
+    subprocess.run(ARGS + ["--out", str(out), "--checkpoint-every", "500", "--json", str(tmp_path / "r.json"),
+                           "--overwrite"], check=True, capture_output=True, env=_env())
+    a, b = json.loads(ref.read_text()), json.loads((tmp_path / "r.json").read_text())
+    for k in KEYS:
+        assert a[k] == b[k], k
+    assert not os.path.exists(str(out) + ".ckpt") and stale_temporaries(out) == []
