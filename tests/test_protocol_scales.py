@@ -229,7 +229,7 @@ def test_default_speeds_satisfy_the_runs_own_checks(mat, r0, phi):
     """v_b = min(0.2 c_s,eff, 0.3 v_break): below 0.3 c_s,eff (check_boundary_speed) and 0.5 v_break
     (Stretch.BREAKING_SPEED_RATIO), no warning. The compression face once spanning: below 0.3 c_s,eff (the
     face check) and 0.25 v_break, where the affine kinetic energy per monomer, m0 v_f^2 / 2, is 1/16 E_break
-    (the kinetic check fires at 1)."""
+    (the kinetic check fires at 1; the throttle only lowers the face further)."""
     cfg = TensileConfig(material=mat, radius=r0, phi_init=phi)
     m = cfg.model()
     cs, vb = m.network_sound_speed(phi), m.breaking_speed()
@@ -241,7 +241,7 @@ def test_default_speeds_satisfy_the_runs_own_checks(mat, r0, phi):
         cfg.check()
     edge = cfg.box_edge()
     beta = Compress.cap(cfg.max_speed_ratio, cfg.spanning_speed_ratio, True)
-    cap = Compress.breaking_face_cap(m, cfg.compression_breaking_ratio, True)
+    cap = Compress.breaking_face_cap(m, cfg.compression_breaking_ratio)  # at throttle 1, its largest
     for p in np.linspace(0.02, phi, 7):
         L = edge * (phi / p) ** (1 / 3)
         face = 0.5 * L * Compress.strain_rate_law(m, p, L, cfg.compression_rate, beta, cap)
@@ -257,16 +257,42 @@ def test_fiducial_ice_defaults_unchanged():
     m = cfg.model()
     assert cfg.resolved_boundary_speed() == 0.2 * float(m.network_sound_speed(0.1))
     assert cfg.boundary_speed_rule()[1] == "sound speed"
-    cap = Compress.breaking_face_cap(m, cfg.compression_breaking_ratio, True)
+    cap = Compress.breaking_face_cap(m, cfg.compression_breaking_ratio)
     for p in np.geomspace(0.005, 0.1, 40):
         L = cfg.box_edge() * (0.1 / p) ** (1 / 3)
         for spans in (False, True):
             beta = Compress.cap(cfg.max_speed_ratio, cfg.spanning_speed_ratio, spans)
-            assert Compress.strain_rate_law(m, p, L, cfg.compression_rate, beta, cap if spans else None) == \
+            assert Compress.strain_rate_law(m, p, L, cfg.compression_rate, beta, cap) == \
                 Compress.strain_rate_law(m, p, L, cfg.compression_rate, beta)
     # ... where ice reaches 0.25 v_break: phi = 0.25 v_break / (0.3 x 21.77 m/s) = 0.207
     vb = m.breaking_speed()
     assert 0.25 * vb / (0.3 * m.network_sound_speed(1.0)) == pytest.approx(0.207, abs=1e-3)
+
+
+def test_the_throttle_steers_by_the_kinetic_energy():
+    """x 0.8 per update above KINETIC_TARGET, / 0.95 below half of it, held in [THROTTLE_MIN, 1]; off without
+    kappa; carried by the stage's state (a resumed run steers from where it was)."""
+    st = Compress(targets=0.1, breaking_speed_ratio=0.25)
+    st.steer(0.2)  # in the dead band: unchanged
+    assert st.throttle == 1.0
+    for _ in range(3):
+        st.steer(2.0)
+    assert st.throttle == pytest.approx(0.8**3, rel=1e-15) and st.min_throttle == st.throttle
+    st.steer(0.1)
+    assert st.throttle == pytest.approx(0.8**3 / 0.95, rel=1e-15)
+    for _ in range(200):
+        st.steer(5.0)
+    assert st.throttle == Compress.THROTTLE_MIN
+    for _ in range(500):
+        st.steer(0.0)
+    assert st.throttle == 1.0 and st.min_throttle == Compress.THROTTLE_MIN
+    st.steer(2.0)
+    again = Compress(targets=0.1, breaking_speed_ratio=0.25)
+    again.load_state_dict(st.state_dict())
+    assert (again.throttle, again.min_throttle) == (st.throttle, st.min_throttle)
+    off = Compress(targets=0.1)
+    off.steer(9.0)
+    assert off.throttle == 1.0
 
 
 def test_dense_silicate_runs_static_with_no_warning(tmp_path):

@@ -135,6 +135,9 @@ def results(cfg, sim, stages, context, wall) -> dict:
         "compression_speed_cap": float(cfg.max_speed_ratio),
         "compression_max_face_over_sound_speed": float(comp.max_face_ratio) if comp is not None else math.nan,
         "compression_spanning_speed_cap": cfg.spanning_speed_ratio,
+        # the face cap in units of v_break, and the smallest fraction of it the kinetic energy allowed (issue 24)
+        "compression_breaking_speed_cap": cfg.compression_breaking_ratio,
+        "compression_min_throttle": float(comp.min_throttle) if comp is not None else math.nan,
         "compression_spanning_phi": float(comp.spanning_phi) if comp is not None and comp.spanning_phi > 0 else None,
         "compression_max_face_over_sound_speed_spanning": float(comp.max_face_ratio_spanning) if comp is not None else math.nan,
         # kinetic energy per monomer over the contact breaking energy (static: <= Compress.STATIC_KINETIC_RATIO)

@@ -22,12 +22,16 @@ OPTIONS = [
     ("--xi-crit", "critical_rolling_displacement", "length", "critical rolling displacement, e.g. 8A or 0.8nm"),
     ("--k-n", "damping_coefficient", float, "normal damping coefficient k_n (T19 Eq. 5)"),
     ("--v-b", "boundary_speed", float, "stretching boundary speed [m/s] (default: --v-b-ratio x c_s,eff(phi_init))"),
-    ("--v-b-ratio", "boundary_speed_ratio", float, "default v_b in units of c_s,eff(phi_init), T19 Eq. 10 (default 0.2)"),
+    ("--v-b-ratio", "boundary_speed_ratio", float, "v_b in units of c_s,eff(phi_init), T19 Eq. 10 (default: "
+     "min(0.2 c_s,eff, 0.3 v_break), v_break = sqrt(2 E_break / m0) of the law)"),
     ("--allow-dynamic", "allow_dynamic", "flag", "permit v_b >= c_s,eff (the run then measures inertia, not strength)"),
     ("--compression-rate", "compression_rate", float, "compression rate C_v (dL/dt = -C_v L / t_c)"),
     ("--max-speed-ratio", "max_speed_ratio", float, "cap on the compression face speed in units of c_s,eff"),
     ("--spanning-speed-ratio", "spanning_speed_ratio", "optional_float",
      "cap on the compression face speed, in units of c_s,eff, once the network spans the box (none: off)"),
+    ("--compression-breaking-ratio", "compression_breaking_ratio", "optional_float",
+     "cap on the compression face speed in units of the law's breaking speed sqrt(2 E_break / m0), lowered while "
+     "the kinetic energy per monomer exceeds E_break / 4 (default 0.25; none: off)"),
     ("--compression-start", "compression_start", str, "first_contact (default: the smallest cube where no "
      "periodic image interacts yet) or isolated (the loose cube of model_spec F.3)"),
     ("--seed", "seed", int, "BCCA seed"),
@@ -249,7 +253,7 @@ def _cmd_tensile(args):
         return run_from_cli(args, cfg)
     print(f"stretching at v_b = {cfg.resolved_boundary_speed():.4g} m/s = "
           f"{cfg.resolved_boundary_speed() / cfg.sound_speed():.3g} c_s,eff(phi_init = {cfg.phi_init:g}) = "
-          f"{cfg.sound_speed():.4g} m/s ({'given' if cfg.boundary_speed is not None else 'default ratio'})",
+          f"{cfg.sound_speed():.4g} m/s (set by: {cfg.boundary_speed_rule()[1]})",
           flush=True)
     res = _locked_run(args, lambda: run_tensile(cfg, out=args.out, checkpoint_every=args.checkpoint_every,
                                                 resume=not args.fresh))

@@ -41,10 +41,13 @@ class Compress(Protocol):
     optional sound-speed cap keeps the face speed |dL/dt|/2 below beta c_s,eff). ``spanning_speed_ratio``
     beta_s lowers the cap to min(beta, beta_s) once the contact network spans the box along all three
     axes: c_s,eff is the sound speed of a spanning network, so only then can the faces outrun the
-    network's response; before it the shrinking box only brings periodic images closer. Once it spans,
-    ``breaking_speed_ratio`` kappa also holds the face below kappa v_break, v_break = sqrt(2 E_break / m0) of
-    the law (``ContactModel.breaking_speed``): the kinetic criterion below (kinetic energy per monomer <=
-    E_break) as a cap, since a face at v_f drives ~m0 v_f^2 / 2 per monomer of affine motion. At every target
+    network's response; before it the shrinking box only brings periodic images closer. ``breaking_speed_ratio``
+    kappa also holds the face below throttle x kappa v_break, v_break = sqrt(2 E_break / m0) of the law
+    (``ContactModel.breaking_speed``): the kinetic criterion below (kinetic energy per monomer <= E_break) made a
+    cap, since a face at v_f drives ~m0 v_f^2 / 2 per monomer of affine motion. Where the network releases
+    energy faster than that (dense silicate: ~4x less kinetic energy per 3x slower face above phi = 0.3), the
+    measured kinetic energy steers ``throttle`` (``steer``): x 0.8 at an update above ``KINETIC_TARGET``,
+    / 0.95 below half of it, within [``THROTTLE_MIN``, 1]. At every target
     filling factor the full state is snapshotted (``context["snapshot"](sim, phi)``), so one compression
     serves a whole phi_init sweep. Stops at the largest target."""
 
@@ -67,6 +70,14 @@ class Compress(Protocol):
     #: the largest kinetic energy per monomer over the law's contact breaking energy at an update where
     #: the network spans the box (0: not measured; the law gives no breaking energy)
     max_kinetic_ratio_spanning: float = 0.0
+    #: the fraction of kappa v_break in force (steered by the kinetic energy), and the smallest one used
+    throttle: float = 1.0
+    min_throttle: float = 1.0
+
+    #: the kinetic energy per monomer over E_break the breaking-speed cap steers below: a quarter of the
+    #: static threshold, since single updates reach 2-3x the median (silicate, N = 256, phi 0.4-0.5)
+    KINETIC_TARGET: ClassVar[float] = 0.25
+    THROTTLE_MIN: ClassVar[float] = 1.0 / 64
 
     @targets.validator
     def _t(self, attribute, value):
@@ -91,10 +102,9 @@ class Compress(Protocol):
         return r
 
     @staticmethod
-    def breaking_face_cap(model, breaking_speed_ratio, spanning):
-        """kappa v_break [m/s] once the network spans (None before it, without kappa, or for a law without a
-        breaking energy)."""
-        if breaking_speed_ratio is None or not spanning:
+    def breaking_face_cap(model, breaking_speed_ratio):
+        """kappa v_break [m/s] (None without kappa, or for a law without a breaking energy)."""
+        if breaking_speed_ratio is None:
             return None
         v_break = model.breaking_speed()
         return None if v_break is None else breaking_speed_ratio * v_break
@@ -102,8 +112,20 @@ class Compress(Protocol):
     def _strain_rate(self, sim):
         spans = self.spanning_phi > 0
         beta = self.cap(self.max_speed_ratio, self.spanning_speed_ratio, spans)
+        cap = self.breaking_face_cap(sim.model, self.breaking_speed_ratio)
         return self.strain_rate_law(sim.model, sim.filling_factor(), _edges(sim)[0], self.rate, beta,
-                                    self.breaking_face_cap(sim.model, self.breaking_speed_ratio, spans))
+                                    None if cap is None else self.throttle * cap)
+
+    def steer(self, kinetic_ratio):
+        """The throttle on kappa v_break from the kinetic energy per monomer over E_break at this update
+        (deterministic: decided on the stage grid from the state, so a resumed run steers the same)."""
+        if self.breaking_speed_ratio is None:
+            return
+        if kinetic_ratio > self.KINETIC_TARGET:
+            self.throttle = max(self.THROTTLE_MIN, 0.8 * self.throttle)
+        elif kinetic_ratio < 0.5 * self.KINETIC_TARGET:
+            self.throttle = min(1.0, self.throttle / 0.95)
+        self.min_throttle = min(self.min_throttle, self.throttle)
 
     @staticmethod
     def spanning_phi_estimate(n: int) -> float:
@@ -166,6 +188,7 @@ class Compress(Protocol):
         if spans:
             k = self._kinetic_ratio(sim)
             if k is not None:
+                self.steer(k)
                 self.max_kinetic_ratio_spanning = max(self.max_kinetic_ratio_spanning, k)
                 if k > self.STATIC_KINETIC_RATIO and not context.get("_warned_kinetic"):
                     context["_warned_kinetic"] = True
@@ -211,7 +234,8 @@ class Compress(Protocol):
             p = phi * math.exp((q + 0.5) * h)
             now = spans or p >= span_at
             beta = self.cap(self.max_speed_ratio, self.spanning_speed_ratio, now)
-            cap = self.breaking_face_cap(sim.model, self.breaking_speed_ratio, now)
+            cap = self.breaking_face_cap(sim.model, self.breaking_speed_ratio)
+            cap = None if cap is None else self.throttle * cap
             total += h / (3.0 * self.strain_rate_law(sim.model, p, (v / p) ** (1.0 / 3.0), self.rate, beta, cap))
         return total / sim.dt
 
@@ -242,7 +266,8 @@ class Compress(Protocol):
         return {"reached": list(self.reached), "start_step": self.start_step, "max_face_ratio": self.max_face_ratio,
                 "phi_start": self._phi_start, "spanning_phi": self.spanning_phi,
                 "max_face_ratio_spanning": self.max_face_ratio_spanning,
-                "max_kinetic_ratio_spanning": self.max_kinetic_ratio_spanning}
+                "max_kinetic_ratio_spanning": self.max_kinetic_ratio_spanning,
+                "throttle": self.throttle, "min_throttle": self.min_throttle}
 
     def load_state_dict(self, state):
         self.reached = list(state.get("reached", []))
@@ -252,6 +277,8 @@ class Compress(Protocol):
         self.spanning_phi = float(state.get("spanning_phi", 0.0))
         self.max_face_ratio_spanning = float(state.get("max_face_ratio_spanning", 0.0))
         self.max_kinetic_ratio_spanning = float(state.get("max_kinetic_ratio_spanning", 0.0))
+        self.throttle = float(state.get("throttle", 1.0))
+        self.min_throttle = float(state.get("min_throttle", 1.0))
 
 
 @attrs.define
