@@ -64,20 +64,36 @@ def test_deferred_signal_stops_at_the_chunk_hook_with_a_checkpoint():
 
 
 # ------------------------------------------------------------------------------------------ the loop
+def _ckpt_id(path):
+    try:
+        st = os.stat(path)
+        return st.st_ino, st.st_mtime_ns
+    except FileNotFoundError:
+        return None
+
+
 def _interrupt_loop(tmp_path, signals, seed):
-    """Start the run, wait until it is under way (its first output line), send each signal after a random
-    delay (landing in BCCA, the kernel build, compression or stretch), and check the exit code, the message
-    and the checkpoint each time. Returns the output path."""
+    """Run, signal, rerun: each ``(signal, when)`` starts the run and sends the signal at a random moment,
+    ``"start"``: 0-3 s after its first output line (BCCA, the kernel build or the first steps), or
+    ``"stepping"``: 0-40 ms after it rewrote its checkpoint (mid-stage: the N = 32 run steps in ~1 s).
+    Checks the exit code, the message and the checkpoint each time; returns (output path, signals sent)."""
     out = tmp_path / "run.h5"
     ckpt = str(out) + ".ckpt"
     rng = np.random.default_rng(seed)
     sent = 0
-    for sig in signals:
+    for sig, when in signals:
+        before = _ckpt_id(ckpt)
         proc = subprocess.Popen(ARGS + ["--out", str(out), "--checkpoint-every", "500"], stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True, env=_env())
         first = proc.stdout.readline()  # printed after the handlers are installed and the inputs checked
         assert first, proc.stderr.read()
-        time.sleep(float(rng.uniform(0.0, 4.0)))
+        if when == "stepping":
+            t0 = time.time()
+            while _ckpt_id(ckpt) == before and proc.poll() is None and time.time() - t0 < 120:
+                time.sleep(0.002)
+            time.sleep(float(rng.uniform(0.0, 0.04)))
+        else:
+            time.sleep(float(rng.uniform(0.0, 3.0)))
         if proc.poll() is not None:
             break  # finished first
         proc.send_signal(sig)
@@ -101,8 +117,9 @@ def _interrupt_loop(tmp_path, signals, seed):
 
 
 def test_three_signals_at_random_moments(tmp_path):
-    out, sent = _interrupt_loop(tmp_path, [signal.SIGINT, signal.SIGTERM, signal.SIGINT], seed=29)
-    assert sent >= 2
+    out, sent = _interrupt_loop(tmp_path, [(signal.SIGINT, "start"), (signal.SIGTERM, "stepping"),
+                                           (signal.SIGINT, "stepping")], seed=29)
+    assert sent == 3
 
 
 @pytest.mark.validation
@@ -110,14 +127,15 @@ def test_twenty_interrupts_then_a_bitwise_resume(tmp_path):
     """>= 20 SIGINTs (and 2 SIGTERMs) at random moments: exit 130 (143) each time with the checkpoint
     intact; the rerun then ends bitwise equal to an uninterrupted run and leaves no temporary behind."""
     ref = tmp_path / "ref.json"
-    subprocess.run(ARGS + ["--out", str(tmp_path / "ref.h5"), "--json", str(ref)], check=True, capture_output=True,
-                   env=_env())
-    sigs = [signal.SIGINT] * 10 + [signal.SIGTERM] + [signal.SIGINT] * 10 + [signal.SIGTERM]
-    # short delays: many signals land while the run is still early, so the loop outlasts the run
+    r = subprocess.run(ARGS + ["--out", str(tmp_path / "ref.h5"), "--json", str(ref)], capture_output=True, text=True,
+                       env=_env())
+    assert r.returncode == 0, r.stderr
+    sigs = ([(signal.SIGINT, "start"), (signal.SIGINT, "stepping")] * 5 + [(signal.SIGTERM, "stepping")]) * 2
     out, sent = _interrupt_loop(tmp_path, sigs, seed=2029)
-    assert sent >= 20
-    subprocess.run(ARGS + ["--out", str(out), "--checkpoint-every", "500", "--json", str(tmp_path / "r.json"),
-                           "--overwrite"], check=True, capture_output=True, env=_env())
+    assert sent == 22
+    r = subprocess.run(ARGS + ["--out", str(out), "--checkpoint-every", "500", "--json", str(tmp_path / "r.json"),
+                               "--overwrite"], capture_output=True, text=True, env=_env())
+    assert r.returncode == 0, r.stderr
     a, b = json.loads(ref.read_text()), json.loads((tmp_path / "r.json").read_text())
     for k in KEYS:
         assert a[k] == b[k], k

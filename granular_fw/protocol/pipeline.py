@@ -141,6 +141,9 @@ def _announce(sim, window, stream):
 def run_tensile(cfg: TensileConfig, out: str = "tensile.h5md", checkpoint_every: int | None = None,
                 resume: bool = True, log_stream=None, plots: bool = True, max_steps: int | None = None) -> dict:
     """Run (or resume) the pipeline; returns the results dictionary (also written to ``out``)."""
+    from ..validate import check_resources
+
+    check_resources(checkpoint_every=checkpoint_every)  # before any build (issue 29)
     out = os.fspath(out)
     ckpt = out + ".ckpt"
     model = cfg.model()
@@ -257,6 +260,10 @@ def run_compress(cfg: TensileConfig, targets, out="compress.h5", log_stream=None
     to ``<out>.ckpt`` every that many steps, and a later call with the same settings and targets resumes
     from it to the bitwise-same states (an N = 4096 compression is 1.5-3e6 steps: a killed sweep keeps
     them). ``max_steps`` stops at the first checkpoint past it (tests)."""
+    from ..validate import check_physics, check_resources
+
+    check_resources(checkpoint_every=checkpoint_every, threads=cfg.threads)  # before any build (issue 29)
+    check_physics(cfg)
     window = cfg.window or 5000
     vs = VirialStress(every=window)
     led = EnergyLedger(every=window)

@@ -373,14 +373,16 @@ def run_sweep(grids, out, workers=None, dask=None, h5md=False, checkpoint_every=
     an upgrade), keeping the replaced results in runs/superseded/ and reporting which were reproduced."""
     stream = sys.stderr if stream is None else stream
     out = os.path.abspath(out)
-    if workers is not None:  # 0 or fewer workers never ran a task: "0 running, ETA ?" forever (issue 29)
-        from ..validate import check_resources
+    from ..validate import check_resources
 
-        check_resources(workers=workers, checkpoint_every=checkpoint_every)
+    # 0 or fewer workers never ran a task: "0 running, ETA ?" forever (issue 29)
+    check_resources(workers=workers, checkpoint_every=checkpoint_every)
     workers = int(workers or os.cpu_count() or 1)
     parts = grids if isinstance(grids, (list, tuple)) else [grids]
     grid = union(grids)
-    checkpoint_every = int(checkpoint_every or grid.checkpoint_every or 100_000)
+    # a grid's [sweep] checkpoint_every too
+    checkpoint_every = check_resources(checkpoint_every=int(checkpoint_every or grid.checkpoint_every or 100_000))[
+        "checkpoint_every"]
     for sub in ("runs", "states", "work", "logs"):
         os.makedirs(os.path.join(out, sub), exist_ok=True)
     from ..engine import KERNEL_VERSION
