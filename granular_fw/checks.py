@@ -48,6 +48,8 @@ import numpy as np
 # the energetics of a JKR-DT pair (sticking velocity, peak of an impact) live in jkr_impact.py
 from .jkr_impact import X_BREAK, X_TOUCH  # noqa: F401  (re-exported: the old import path)
 from .jkr_impact import _jkr, _omega_n, peak_overlap, sticking_velocity
+# unequal monomers (issue 26): which pair each check is made at
+from .pair_checks import _at_pair, _check_unequal_positions, _unequal, pair_model
 
 __all__ = [
     "ModelValidityWarning",
@@ -71,6 +73,7 @@ __all__ = [
     "check_initial_positions",
     "check_scene",
     "disabled",
+    "pair_model",
 ]
 
 #: small-strain limit of Hertz / JKR theory: overlap delta <= STRAIN_LIMIT * R (a <~ 0.3 R)
@@ -123,7 +126,7 @@ def deep_overlap_limit(model, strain_limit=STRAIN_LIMIT) -> float:
 
 
 # ------------------------------------------------------------------------------------------ checks
-def check_model_validity(model, strain_limit=STRAIN_LIMIT) -> dict:
+def check_model_validity(model, strain_limit=STRAIN_LIMIT, radii=None) -> dict:
     """The material against the small-contact assumption of JKR: returns a0 / R and delta0 / R.
 
     Refused (ValueError): delta0 >= R, i.e. a0 >= sqrt(3) R -- the equilibrium contact is larger than
@@ -133,10 +136,23 @@ def check_model_validity(model, strain_limit=STRAIN_LIMIT) -> dict:
     rest. The presets are far inside: ice delta0 = 0.020 R, silicate 5.5e-4 R. Refused too: xi_crit outside
     :func:`xi_crit_range` (``--xi-crit 1`` -- one metre -- gave P_max = -67 Pa reported as a result). Non-JKR
     models pass.
+
+    Unequal monomers (``radii`` [m], issue 26): both checks at the smallest pair (two monomers of r_min,
+    R = r_min / 2: delta0 / R ~ R^(-2/3) and a0 ~ R^(2/3) are worst there) and at the largest (r_max: the
+    round-off floor of xi_crit scales with R), the numbers returned under ``smallest_pair_`` and
+    ``largest_pair_``.
     """
     c = _jkr(model)
     if c is None:
         return {}
+    if _unequal(radii):
+        r = np.asarray(radii, dtype=float)
+        info = {}
+        for label, rr in (("smallest", float(r.min())), ("largest", float(r.max()))):
+            sub = _at_pair(f"the {label} pair (two monomers of r = {rr:.4g} m, R = {0.5 * rr:.4g} m)",
+                           check_model_validity, pair_model(model, rr), strain_limit)
+            info.update({f"{label}_pair_{k}": v for k, v in sub.items()})
+        return info
     R = c.reduced_radius
     info = dict(a0_over_R=c.a0 / R, delta0_over_R=c.delta0 / R)
     m = model.material
@@ -373,7 +389,7 @@ def close_pairs(x, distance, box_lengths=None):
     return pairs, np.linalg.norm(d, axis=1)
 
 
-def check_initial_positions(x, model, box_lengths=None, max_overlap=None) -> dict:
+def check_initial_positions(x, model, box_lengths=None, max_overlap=None, radii=None) -> dict:
     """Refuse coincident or deeply overlapping monomers at the start (ValueError naming the pairs).
 
     ``max_overlap`` [m] defaults to :func:`deep_overlap_limit` (0.1 R, or 2 delta0 if larger: ice
@@ -382,8 +398,14 @@ def check_initial_positions(x, model, box_lengths=None, max_overlap=None) -> dic
     at 0.2 r0 overlap flies apart at 75 m/s). ``box_lengths``: the periodic edges (inf or None for an
     open axis), e.g. ``Simulation.box_lengths``. Returns the number of overlapping pairs and the deepest
     overlap.
+
+    Unequal monomers (``radii`` [m]): the overlap of pair (i, j) is r_i + r_j - d_ij, and its limit that of
+    its reduced radius R = r_i r_j / (r_i + r_j): 0.1 R or 2 delta0(R), delta0 ~ R^(1/3) (``max_overlap``,
+    when given, holds for every pair).
     """
     x = np.asarray(x, dtype=float)
+    if _unequal(radii):
+        return _check_unequal_positions(x, model, box_lengths, max_overlap, np.asarray(radii, dtype=float))
     r0 = float(model.radius)
     lim = deep_overlap_limit(model) if max_overlap is None else float(max_overlap)
     pairs, d = close_pairs(x, 2.0 * r0 - lim, box_lengths)
@@ -406,13 +428,29 @@ def check_initial_positions(x, model, box_lengths=None, max_overlap=None) -> dic
 
 
 def check_scene(x, v, model, dt, box_lengths=None, box_rates=None, coordination=DEFAULT_COORDINATION,
-                strain_limit=STRAIN_LIMIT) -> dict:
+                strain_limit=STRAIN_LIMIT, radii=None) -> dict:
     """Every check above, in order: material, time step and damping, positions, velocities, moving images.
     Meant for ``Simulation.__init__``: ``checks.check_scene(self.x, self.v, self.model, self.dt,
-    self.box_lengths, image_velocity)``. Returns the merged numbers ({} inside :func:`disabled`)."""
+    self.box_lengths, image_velocity)``. Returns the merged numbers ({} inside :func:`disabled`).
+
+    Unequal monomers (``radii`` [m], the scene's per-particle radii): the validity at the smallest and the
+    largest pair, the overlaps per pair (:func:`check_initial_positions`), and the time step, damping,
+    velocities and moving images at the smallest pair (two monomers of r_min: the shortest t_c, the stiffest
+    mode per mass, the smallest delta_c), the JKR-DT constants there from :func:`pair_model`."""
     if not _ENABLED[0]:
         return {}
     info = {}
+    if _unequal(radii):
+        info.update(check_model_validity(model, strain_limit, radii=radii))
+        small, label = model, "the reference pair"
+        if _jkr(model) is not None:
+            rmin = float(np.min(radii))
+            small, label = pair_model(model, rmin), f"the smallest pair (two monomers of r = {rmin:.4g} m)"
+        info.update(_at_pair(label, check_time_step, dt, small, coordination))
+        info.update(check_initial_positions(x, model, box_lengths, radii=radii))
+        info.update(_at_pair(label, check_initial_velocities, v, small, dt, strain_limit))
+        info.update(_at_pair(label, check_boundary_speed, box_rates, small, dt))
+        return info
     info.update(check_model_validity(model, strain_limit))
     info.update(check_time_step(dt, model, coordination))
     info.update(check_initial_positions(x, model, box_lengths))

@@ -24,8 +24,41 @@ def _cmd_material(args):
     for item in args.set or ():
         key, _, val = item.partition("=")
         overrides[key] = float(val)
-    print(format_table(material(args.name, **overrides)))
+    mat = material(args.name, **overrides)
+    extra = _mean_radii_text(mat, args) if args.radius_sigma or args.radii_file else None  # refused before printing
+    print(format_table(mat))
+    if extra:
+        print(extra)
     return 0
+
+
+def _mean_radii_text(mat, args) -> str:
+    """Every mean radius of a distribution of monomer radii (median: the material's radius), with T19 Eq. 33
+    and Eq. 31 at --phi for each: the log-normal expectation and the BCCA a run of --n, --seed would build."""
+    from .aggregates import generate_bcca
+    from .aggregates.radii import check_radius_sigma, lognormal_mean_radii, read_radii_file
+    from .materials import mean_radius_strengths
+    from .protocol.polydisperse import format_mean_radii, mean_radius_set
+
+    sigma = check_radius_sigma(args.radius_sigma or 0.0)
+    if sigma > 0 and args.radii_file:
+        raise ValueError("give --radius-sigma (log-normal radii) or --radii-file, not both")
+    if not (isinstance(args.phi, float) and 0.0 < args.phi < 1.0):
+        raise ValueError(f"--phi (filling factor) must lie in (0, 1), got {args.phi!r}")
+    out = []
+    if sigma > 0:
+        ln = lognormal_mean_radii(mat.radius, sigma).as_dict()
+        ln = {"median": mat.radius, **{k: v for k, v in ln.items() if k != "contact_reduced"}}
+        out += [f"log-normal radii, median {mat.radius:.4g} m, sigma of ln r = {sigma:g} (expectation):",
+                format_mean_radii(ln, *mean_radius_strengths(mat, ln, args.phi), args.phi)]
+    radii = read_radii_file(args.radii_file, n=args.n) if args.radii_file else None
+    agg = generate_bcca(args.n, mat.radius, seed=args.seed, radius_sigma=sigma, radii=radii)
+    r = agg.monomer_radii
+    got = mean_radius_set(r, agg.contacts, mat.radius)
+    out += [f"the BCCA of n = {args.n}, seed {args.seed} (granular-fw tensile --n {args.n} --seed {args.seed}): radii "
+            f"{r.min():.4g} ... {r.max():.4g} m, 2 <R> over its {len(agg.contacts)} contacts:",
+            format_mean_radii(got, *mean_radius_strengths(mat, got, args.phi), args.phi)]
+    return "\n".join(out)
 
 
 def _cmd_collide(args):
@@ -57,6 +90,14 @@ def build_parser():
     sp = sub.add_parser("material", help="print a material's derived constants in SI and cgs")
     sp.add_argument("name", help="preset: ice or silicate")
     sp.add_argument("--set", action="append", metavar="FIELD=VALUE", help="override a field (SI)")
+    sp.add_argument("--radius-sigma", type=float, default=None,
+                    help="sigma of ln r: print every mean radius of log-normal radii (median: the radius) with "
+                    "Eq. 33 and Eq. 31 for each")
+    sp.add_argument("--radii-file", default=None, help="... or of these radii (one per line; exactly --n)")
+    sp.add_argument("--n", type=int, default=1024, help="with --radius-sigma / --radii-file: the BCCA's monomers "
+                    "(its contacts give 2 <R>; default 1024)")
+    sp.add_argument("--seed", type=int, default=1, help="with --radius-sigma: the BCCA's seed (default 1)")
+    sp.add_argument("--phi", type=float, default=0.1, help="filling factor of Eq. 33 / Eq. 31 (default 0.1)")
     sp.set_defaults(func=_cmd_material)
     sp = sub.add_parser("collide", help="two-monomer collision demo (prints and plots)")
     sp.add_argument("--velocity", type=float, default=1.0, help="relative speed [m/s]")

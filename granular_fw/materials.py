@@ -231,3 +231,16 @@ def format_table(m: Material) -> str:
         lines.append(f"{k:<26}{v:>14.5e} {si:<10}{v * fac:>14.5e} {cgs}")
     lines.append(f"{'time step 0.1 t_c':<26}{0.1 * d.collision_time:>14.5e} s")
     return "\n".join(lines)
+
+
+def mean_radius_strengths(m: Material, radii_by_name: dict, phi: float) -> tuple[dict, dict]:
+    """({name: T19 Eq. 33 [Pa]}, {name: T19 Eq. 31 [Pa]}) at ``phi`` for monomers of each radius [m] of
+    ``radii_by_name`` (the mean radii of a distribution; None or nan radii give None)."""
+    from .physics import tensile_strength_eq31, tensile_strength_eq33
+
+    eq33, eq31 = {}, {}
+    for name, r in radii_by_name.items():
+        ok = r is not None and math.isfinite(r) and r > 0
+        eq33[name] = float(tensile_strength_eq33(m.evolve(radius=r), phi)) if ok else None
+        eq31[name] = float(tensile_strength_eq31(m.surface_energy, r, phi)) if ok else None
+    return eq33, eq31

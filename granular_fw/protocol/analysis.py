@@ -104,7 +104,7 @@ def results(cfg, sim, stages, context, wall) -> dict:
     comp = next((s for s in stages if isinstance(s, Compress)), None)
     relax = next((s for s in stages if isinstance(s, Relax)), None)
     failure = measurement_failure(pmax, float(pc[kk]) if kk >= 0 else math.nan, r["tensile_stress"][full])
-    return {
+    res = {
         # issue 29: a negative or non-finite P_max, or a stress that never rose, is no tensile strength
         "measurement_failed": failure is not None,
         "failure_reason": failure,
@@ -156,3 +156,8 @@ def results(cfg, sim, stages, context, wall) -> dict:
                          "filling_factor_coarse": np.asarray(phic).tolist(),
                          "tensile_stress_coarse_Pa": np.asarray(pc).tolist()},
     }
+    if getattr(sim, "polydisperse", False):  # every mean radius with its Eq. 33 and Eq. 31 (issue 26)
+        from .polydisperse import results_entries
+
+        res.update(results_entries(cfg, sim, stretch, res["tensile_strength_coarse_Pa"]))
+    return res

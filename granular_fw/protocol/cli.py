@@ -255,6 +255,10 @@ def _cmd_tensile(args):
           f"{cfg.resolved_boundary_speed() / cfg.sound_speed():.3g} c_s,eff(phi_init = {cfg.phi_init:g}) = "
           f"{cfg.sound_speed():.4g} m/s (set by: {cfg.boundary_speed_rule()[1]})",
           flush=True)
+    if cfg.scales() is not None:  # unequal monomers: which radius set each scale (protocol/polydisperse.py)
+        from .polydisperse import format_scales
+
+        print(format_scales(cfg), flush=True)
     res = _locked_run(args, lambda: run_tensile(cfg, out=args.out, checkpoint_every=args.checkpoint_every,
                                                 resume=not args.fresh))
     if res.get("measurement_failed"):  # issue 29: never printed as a tensile strength
@@ -287,6 +291,13 @@ def _cmd_tensile(args):
         print(f"contact law {res['contact_model']}: no closed-form tensile strength to compare with (no Eq. 33)")
     if res["compressive_strength_eq9_Pa"] is not None:
         print(f"compressive strength (Eq. 9, E_roll of T19) at phi_init = {res['compressive_strength_eq9_Pa']:.4g} Pa")
+    if res.get("polydisperse"):  # issue 26: which mean radius puts P_max on Eq. 33
+        from .polydisperse import format_mean_radii
+
+        print(f"unequal monomers: radii {res['radius_min_m']:.4g} ... {res['radius_max_m']:.4g} m; Eq. 33 and Eq. 31 "
+              f"at phi_init for each mean radius of the run (2 <R> over the contacts when the stretch started):")
+        print(format_mean_radii(res["mean_radii_m"], res["eq33_by_mean_radius_Pa"], res["eq31_by_mean_radius_Pa"],
+                                res["phi_init"], pmax=res["tensile_strength_coarse_Pa"]))
     print(f"{res['steps']} steps, {res['particle_steps']:.3g} particle-steps, {res['wall_time_s']:.1f} s; "
           f"wrote {args.out} and {', '.join(res.get('plots', []))}")
     if args.json:

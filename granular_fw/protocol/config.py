@@ -7,11 +7,13 @@ Every time and speed scale comes from the contact law's protocol API (``ContactM
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
 
 import attrs
+import numpy as np
 
 from ..materials import material as _material
 from ..validate import check_mapping, check_physics, check_resources, strict_bool
@@ -42,6 +44,17 @@ def _in(lo, hi, what, unit="", open_lo=True):
 def _pow2(instance, attribute, value):
     if not (isinstance(value, int) and value >= 16 and value & (value - 1) == 0):
         raise ValueError(f"n must be a power of two >= 16 (hierarchical BCCA), got {value!r}")
+
+
+@functools.lru_cache(maxsize=16)
+def _scales(cfg):
+    """DistributionScales of ``cfg``'s BCCA (radii, 2 <R> over its contacts), once per settings."""
+    from ..aggregates.radii import mean_radii
+    from .polydisperse import DistributionScales
+    from .scene import scene_aggregate
+
+    agg = scene_aggregate(cfg)
+    return DistributionScales(cfg, agg.radii, 2.0 * mean_radii(agg.radii, agg.contacts).contact_reduced)
 
 
 def contact_model_class(name: str):
@@ -171,7 +184,7 @@ class TensileConfig:
 
     def sound_speed(self, phi_init: float | None = None) -> float:
         """c_s,eff(phi_init) of this run's law (``network_sound_speed``; JKR-DT: T19 Eq. 10) [m/s]."""
-        return float(self.model().network_sound_speed(self.phi_init if phi_init is None else phi_init))
+        return float(self.scale_model().network_sound_speed(self.phi_init if phi_init is None else phi_init))
 
     def resolved_boundary_speed(self, phi_init: float | None = None) -> float:
         """v_b [m/s]: the given one, boundary_speed_ratio x c_s,eff(phi_init), or with both None
@@ -185,7 +198,7 @@ class TensileConfig:
             return float(self.boundary_speed), "given"
         if self.boundary_speed_ratio is not None:
             return self.boundary_speed_ratio * self.sound_speed(phi_init), "ratio"
-        model = self.model()
+        model = self.scale_model()  # the law, or with unequal monomers the distribution's scales
         v = DEFAULT_SOUND_RATIO * float(model.network_sound_speed(self.phi_init if phi_init is None else phi_init))
         v_break = model.breaking_speed()
         if v_break is not None and DEFAULT_BREAKING_RATIO * v_break < v:
@@ -216,11 +229,71 @@ class TensileConfig:
         # resources and the model's own validity before any build or prediction (granular_fw/validate.py)
         check_resources(threads=self.threads, window=self.window, relax_steps=self.relax_steps)
         check_physics(self)
+        self._check_unequal_monomers()
         return check_boundary_speed(self.resolved_boundary_speed(phi), self.sound_speed(phi), phi, self.allow_dynamic)
 
+    def _check_unequal_monomers(self) -> dict:
+        """With unequal monomers: the law's validity at the smallest and largest pair and the time step at
+        the smallest (``checks.check_model_validity``, ``check_time_step``), refused as InputError."""
+        r = self.scene_radii()
+        if r is None:
+            return {}
+        from .. import checks
+        from ..preflight import InputError
+
+        model = self.model()
+        try:
+            info = checks.check_model_validity(model, radii=r)
+            if checks._jkr(model) is not None:
+                small = checks.pair_model(model, float(r.min()))
+                info.update(checks.check_time_step(self.time_step(), small))
+        except ValueError as exc:
+            raise InputError(f"radius_sigma / radii_file (radii {r.min():.4g} ... {r.max():.4g} m): {exc}") from None
+        return info
+
     def box_edge(self, phi_init: float | None = None) -> float:
+        """L = (V_monomers / phi)^(1/3) [m], V_monomers = sum_i (4/3) pi r_i^3 (``monomer_volume``)."""
         phi = self.phi_init if phi_init is None else phi_init
-        return (self.n * 4.0 / 3.0 * math.pi * self.radius**3 / phi) ** (1.0 / 3.0)
+        return (self.monomer_volume() / phi) ** (1.0 / 3.0)
+
+    # --- unequal monomers (issue 26; protocol/polydisperse.py says which radius sets which scale) -------------
+    def scene_radii(self):
+        """The radii [m] of this run's BCCA, or None for equal monomers (the aggregate is built once per
+        process, protocol/scene.py)."""
+        if not (self.radius_sigma > 0 or self.radii_file):
+            return None
+        from .scene import scene_aggregate
+
+        agg = scene_aggregate(self)
+        return np.asarray(agg.radii) if agg.polydisperse else None
+
+    def monomer_volume(self, expected: bool = False) -> float:
+        """sum_i (4/3) pi r_i^3 [m^3] of this run's monomers: n (4/3) pi r0^3 for equal ones, the BCCA's own
+        radii otherwise, or with ``expected`` (no aggregate built) the log-normal expectation
+        n (4/3) pi m^3 exp(9 sigma^2 / 2)."""
+        if expected and self.radius_sigma > 0:
+            from .polydisperse import expected_monomer_volume
+
+            return expected_monomer_volume(self.n, self.radius, self.radius_sigma)
+        r = None if expected else self.scene_radii()
+        if r is None:
+            return self.n * 4.0 / 3.0 * math.pi * self.radius**3
+        return 4.0 / 3.0 * math.pi * float(np.sum(r * r * r))
+
+    def scales(self):
+        """The distribution's scales (``polydisperse.DistributionScales``) for unequal monomers, else None."""
+        return _scales(self) if self.scene_radii() is not None else None
+
+    def scale_model(self):
+        """What the protocol's scales (t_c, c_s,eff, E_break, v_break) come from: the law, or the
+        distribution's scales for unequal monomers."""
+        s = self.scales()
+        return self.model() if s is None else s
+
+    def time_step(self) -> float:
+        """dt [s]: the law's default step, or for unequal monomers that of the smallest pair."""
+        s = self.scales()
+        return self.model().default_dt() if s is None else s.time_step()
 
     def digest(self) -> str:
         d = attrs.asdict(self)

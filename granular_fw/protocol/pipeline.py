@@ -26,14 +26,15 @@ from ..engine import KERNEL_VERSION
 from .analysis import results as _results
 from .config import TensileConfig
 from .plots import plot_compression, plot_results
+from .polydisperse import nested_result_units
 from .scene import build_simulation
 from .stages import Compress, Relax, Stretch, run_stages
 
 # the settings a compressed state must share with the run that stretches it (with the value an older state,
 # written before the key existed, stands for)
 _STATE_KEYS = ("material", "radius", "surface_energy", "critical_rolling_displacement", "damping_coefficient", "n",
-               "contact_model", "model_options")
-_STATE_DEFAULTS = {"contact_model": "jkr_dt", "model_options": {}}
+               "contact_model", "model_options", "radius_sigma", "radii_file")
+_STATE_DEFAULTS = {"contact_model": "jkr_dt", "model_options": {}, "radius_sigma": 0.0, "radii_file": None}
 
 
 def _state_config(cfg: TensileConfig) -> dict:
@@ -146,8 +147,7 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5md", checkpoint_every:
     check_resources(checkpoint_every=checkpoint_every)  # before any build (issue 29)
     out = os.fspath(out)
     ckpt = out + ".ckpt"
-    model = cfg.model()
-    dt = model.default_dt()
+    dt = cfg.time_step()  # the law's default step (unequal monomers: the smallest pair's)
     state = read_state_info(cfg.initial_state, cfg) if cfg.initial_state else None
     if state is not None:  # the run is that of the state: its seed, target and compression settings
         cfg = attrs.evolve(cfg, seed=int(state["seed"]), phi_init=float(state["phi_target"]),
@@ -176,7 +176,7 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5md", checkpoint_every:
     if state is None:
         stages.append(Compress(targets=(cfg.phi_init,), rate=cfg.compression_rate, max_speed_ratio=cfg.max_speed_ratio,
                                spanning_speed_ratio=cfg.spanning_speed_ratio,
-                               breaking_speed_ratio=cfg.compression_breaking_ratio))
+                               breaking_speed_ratio=cfg.compression_breaking_ratio, scales=cfg.scales()))
     else:
         sim.restore(cfg.initial_state)
         vs.start_window(sim)  # the restored totals belong to the compression
@@ -184,7 +184,7 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5md", checkpoint_every:
     if relax:
         stages.append(Relax(steps=relax, grid=window))
     stretch = Stretch(boundary_speed=v_b, grid=window, allow_dynamic=cfg.allow_dynamic,
-                      stop_phi_change=cfg.stop_phi_change)
+                      stop_phi_change=cfg.stop_phi_change, scales=cfg.scales())
     stages.append(stretch)
     context = {"virial": vs, "stage_steps": {}, "stretch": stretch}
     first, resumed = 0, False
@@ -240,7 +240,7 @@ def run_tensile(cfg: TensileConfig, out: str = "tensile.h5md", checkpoint_every:
     writer.observe(sim)
     _write_observables(writer, vs, led)
     writer.parameters.update({"result." + k: v for k, v in results.items() if isinstance(v, (int, float, str))})
-    writer.set_results({k: v for k, v in results.items() if k != "plots"})
+    writer.set_results({k: v for k, v in results.items() if k != "plots"}, units=nested_result_units(results))
     writer.flush()
     sim.close()
     if plots:
@@ -271,7 +271,8 @@ def run_compress(cfg: TensileConfig, targets, out="compress.h5", log_stream=None
     writer = H5MDWriter(out, every=10**9, energies=False, flush_every=10**9)
     sim = build_simulation(cfg, [vs, led, writer, log])
     stage = Compress(targets=tuple(targets), rate=cfg.compression_rate, max_speed_ratio=cfg.max_speed_ratio,
-                     spanning_speed_ratio=cfg.spanning_speed_ratio, breaking_speed_ratio=cfg.compression_breaking_ratio)
+                     spanning_speed_ratio=cfg.spanning_speed_ratio, breaking_speed_ratio=cfg.compression_breaking_ratio,
+                     scales=cfg.scales())
     context = {"virial": vs}
     states = {}
     # how static the compression was up to each target, under the names of a run's own results

@@ -203,11 +203,13 @@ def _nearest(table: dict, n: int):
 # ------------------------------------------------------------------------------------------ prediction
 
 def start_filling_factor(cfg) -> float:
-    """phi of the cube the compression starts from, built exactly as ``scene.build_simulation`` builds it."""
+    """phi of the cube the compression starts from, built exactly as ``scene.build_simulation`` builds it
+    (sum_i (4/3) pi r_i^3 / L^3 with unequal monomers)."""
     from ..physics import filling_factor
     from .scene import start_cube
 
-    return float(filling_factor(cfg.n, cfg.radius, start_cube(cfg)[2] ** 3))
+    agg, _, edge = start_cube(cfg)
+    return float(filling_factor(cfg.n, cfg.radius, edge**3, radii=agg.radii if agg.polydisperse else None))
 
 
 def compression_steps(cfg, phi_start: float, grid: int = 100) -> int:
@@ -215,9 +217,9 @@ def compression_steps(cfg, phi_start: float, grid: int = 100) -> int:
     2 beta c_s,eff(phi)/L), the rate re-set every ``grid`` steps as the stage does."""
     from ..validate import MAX_STEPS, check_steps
 
-    model = cfg.model()
-    dt = model.default_dt()
-    v0 = cfg.n * 4.0 / 3.0 * math.pi * cfg.radius**3
+    model = cfg.scale_model()  # the law, or the distribution's scales (protocol/polydisperse.py)
+    dt = cfg.time_step()
+    v0 = cfg.monomer_volume()
     phi, steps = float(phi_start), 0
     inputs = (f"compression_rate = {cfg.compression_rate:g}, dt = {dt:.3g} s = {dt / model.collision_time():.3g} t_c, "
               f"phi {phi_start:.3g} -> {cfg.phi_init:g}, max_speed_ratio = {cfg.max_speed_ratio:g}, "
@@ -225,9 +227,11 @@ def compression_steps(cfg, phi_start: float, grid: int = 100) -> int:
     if phi < cfg.phi_init:  # the fastest the law allows, C_v / t_c, bounds the steps from below
         check_steps(math.log(cfg.phi_init / phi) / (3.0 * cfg.compression_rate / model.collision_time() * dt),
                     "the compression (at its fastest rate, C_v / t_c)", inputs)
+    # the breaking-speed face cap at throttle 1 (issue 24; the stage may lower it where the kinetic energy rises)
+    cap = Compress.breaking_face_cap(model, cfg.compression_breaking_ratio)
     while phi < cfg.phi_init:
         beta = Compress.speed_ratio_at(phi, cfg.n, cfg.max_speed_ratio, cfg.spanning_speed_ratio)
-        rate = Compress.strain_rate_law(model, phi, (v0 / phi) ** (1.0 / 3.0), cfg.compression_rate, beta)
+        rate = Compress.strain_rate_law(model, phi, (v0 / phi) ** (1.0 / 3.0), cfg.compression_rate, beta, cap)
         phi *= math.exp(3.0 * rate * grid * dt)
         steps += grid
         if steps > MAX_STEPS:  # every loop has a bound: an absurd prediction is an error naming its inputs
@@ -239,8 +243,7 @@ def predict_steps(cfg, study=None) -> dict:
     """Predicted steps of a run: compression (exact for this seed), relaxation (exact), stretch (the study's
     median fraction of the stretch to 0.35 phi_init, with its range)."""
     study = load_study() if study is None else study
-    model = cfg.model()
-    dt = model.default_dt()
+    dt = cfg.time_step()
     window = cfg.stress_window(dt)
     relax = cfg.relax_length(dt, window)
     comp = 0 if cfg.initial_state else compression_steps(cfg, start_filling_factor(cfg))
@@ -263,7 +266,7 @@ def calibrate(cfg, particle_steps: float = 5e6) -> dict:
     from ..observe.virial import VirialStress
     from .scene import build_simulation
 
-    window = cfg.stress_window(cfg.model().default_dt())
+    window = cfg.stress_window(cfg.time_step())
     t0 = time.perf_counter()
     sim = build_simulation(cfg, [VirialStress(every=window), EnergyLedger(every=window)])
     t1 = time.perf_counter()

@@ -14,6 +14,8 @@ reach beyond touching scaled up by the largest radius, an upper bound for delta_
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 COMPRESSION_STARTS = ("first_contact", "isolated")
@@ -75,17 +77,34 @@ def first_contact_edge(positions, reach: float, edge: float, rel_tol: float = 1e
 
 def scene_aggregate(cfg):
     """The BCCA of ``cfg``: n, radius (the median with unequal monomers), seed, material, and the radii of
-    ``radius_sigma`` (log-normal, drawn from the seed) or ``radii_file`` (one radius per line, m)."""
-    from ..aggregates import generate_bcca
+    ``radius_sigma`` (log-normal, drawn from the seed) or ``radii_file`` (one radius per line, m).
+
+    The same settings give the same aggregate bit for bit, so it is built once per process and shared
+    (read-only arrays): the box edge, the polydisperse scales and the scene all read this one."""
+    import os
 
     sigma = float(getattr(cfg, "radius_sigma", 0.0) or 0.0)
     radii_file = getattr(cfg, "radii_file", None)
+    stamp = None
+    if radii_file:
+        try:
+            st = os.stat(radii_file)
+            stamp = (os.path.abspath(radii_file), st.st_mtime_ns, st.st_size)
+        except OSError:
+            stamp = (radii_file, None, None)  # read_radii_file names the problem
+    return _aggregate(int(cfg.n), float(cfg.radius), int(cfg.seed), cfg.material, sigma, radii_file, stamp)
+
+
+@functools.lru_cache(maxsize=8)
+def _aggregate(n, radius, seed, material, sigma, radii_file, stamp):
+    from ..aggregates import generate_bcca
+
     radii = None
     if radii_file:
         from ..aggregates.radii import read_radii_file
 
-        radii = read_radii_file(radii_file, n=cfg.n)
-    return generate_bcca(cfg.n, cfg.radius, seed=cfg.seed, material=cfg.material, radius_sigma=sigma, radii=radii)
+        radii = read_radii_file(radii_file, n=n)
+    return generate_bcca(n, radius, seed=seed, material=material, radius_sigma=sigma, radii=radii)
 
 
 def start_cube(cfg, model=None):
@@ -128,7 +147,10 @@ def build_simulation(cfg, observers):
 
     model = cfg.model()
     agg, x, edge = start_cube(cfg, model)
-    refuse_polydisperse_kernel(agg)
+    kw = {}
+    if agg.polydisperse:  # each monomer's radius; dt of the smallest pair (protocol/polydisperse.py)
+        refuse_polydisperse_kernel(agg)
+        kw = {"radii": np.array(agg.radii), "dt": cfg.time_step()}
     boundary = CompressingPeriodic((edge, edge, edge))
     return Simulation(x, model=model, boundary=boundary, contacts=agg.contacts, observers=observers,
-                      threads=cfg.threads)
+                      threads=cfg.threads, **kw)

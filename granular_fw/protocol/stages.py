@@ -33,6 +33,11 @@ def _edges(sim):
     return sim.boundary.edges(sim.box)
 
 
+def _law(stage, sim):
+    """What a stage's scales come from: its ``scales`` (unequal monomers), else the scene's law."""
+    return sim.model if stage.scales is None else stage.scales
+
+
 @attrs.define
 class Compress(Protocol):
     """Static isotropic compression: all three periodic edges shrink at the strain rate
@@ -78,6 +83,9 @@ class Compress(Protocol):
     #: static threshold, since single updates reach 2-3x the median (silicate, N = 256, phi 0.4-0.5)
     KINETIC_TARGET: ClassVar[float] = 0.25
     THROTTLE_MIN: ClassVar[float] = 1.0 / 64
+    #: where t_c, c_s,eff, E_break and v_break come from: None, the law (sim.model); for unequal monomers the
+    #: distribution's scales (``TensileConfig.scales()``, protocol/polydisperse.py says which radius sets which)
+    scales: object = attrs.field(default=None, eq=False, repr=False)
 
     @targets.validator
     def _t(self, attribute, value):
@@ -112,8 +120,8 @@ class Compress(Protocol):
     def _strain_rate(self, sim):
         spans = self.spanning_phi > 0
         beta = self.cap(self.max_speed_ratio, self.spanning_speed_ratio, spans)
-        cap = self.breaking_face_cap(sim.model, self.breaking_speed_ratio)
-        return self.strain_rate_law(sim.model, sim.filling_factor(), _edges(sim)[0], self.rate, beta,
+        cap = self.breaking_face_cap(_law(self, sim), self.breaking_speed_ratio)
+        return self.strain_rate_law(_law(self, sim), sim.filling_factor(), _edges(sim)[0], self.rate, beta,
                                     None if cap is None else self.throttle * cap)
 
     def steer(self, kinetic_ratio):
@@ -175,12 +183,14 @@ class Compress(Protocol):
     STATIC_KINETIC_RATIO: ClassVar[float] = 1.0
 
     def _kinetic_ratio(self, sim):
-        """Kinetic energy per monomer (translation and rotation) over the law's contact breaking energy,
-        or None where the law gives none."""
-        e_break = sim.model.contact_breaking_energy()
+        """Kinetic energy per monomer (translation and rotation, each monomer's own mass and inertia) over the
+        law's contact breaking energy (unequal monomers: at the network's radius), or None where it gives none."""
+        from .polydisperse import kinetic_energy_per_monomer
+
+        e_break = _law(self, sim).contact_breaking_energy()
         if not e_break:
             return None
-        return sum(sim.kinetic_energies().values()) / sim.n / e_break
+        return kinetic_energy_per_monomer(sim) / e_break  # each monomer with its own mass
 
     def update(self, sim, context):
         spans = self._check_spanning(sim) if (self.spanning_speed_ratio is not None
@@ -202,7 +212,7 @@ class Compress(Protocol):
                         PhysicsWarning, stacklevel=2)
         r = -self._strain_rate(sim)
         _set_rates(sim, strain=(r, r, r))
-        cs = float(sim.model.network_sound_speed(sim.filling_factor()))
+        cs = float(_law(self, sim).network_sound_speed(sim.filling_factor()))
         face = 0.5 * abs(r) * _edges(sim)[0]
         self.max_face_ratio = max(self.max_face_ratio, face / cs)
         if self.spanning_phi > 0:
@@ -234,9 +244,9 @@ class Compress(Protocol):
             p = phi * math.exp((q + 0.5) * h)
             now = spans or p >= span_at
             beta = self.cap(self.max_speed_ratio, self.spanning_speed_ratio, now)
-            cap = self.breaking_face_cap(sim.model, self.breaking_speed_ratio)
+            cap = self.breaking_face_cap(_law(self, sim), self.breaking_speed_ratio)
             cap = None if cap is None else self.throttle * cap
-            total += h / (3.0 * self.strain_rate_law(sim.model, p, (v / p) ** (1.0 / 3.0), self.rate, beta, cap))
+            total += h / (3.0 * self.strain_rate_law(_law(self, sim), p, (v / p) ** (1.0 / 3.0), self.rate, beta, cap))
         return total / sim.dt
 
     def progress(self, sim):
@@ -384,6 +394,10 @@ class Stretch(Protocol):
     #: v_b over the breaking speed sqrt(2 E_break / m) (nan: the law gives no breaking energy)
     breaking_speed_ratio: float = math.nan
     stop_reason: str = ""
+    #: unequal monomers: 2 <R> over the contacts when the stretch starts [m] (nan: equal monomers)
+    contact_radius_start: float = math.nan
+    #: as Compress.scales
+    scales: object = attrs.field(default=None, eq=False, repr=False)
 
     #: v_b over sqrt(2 E_break / m) above which the stretch warns: dense silicate (N = 1024, 5 seeds) reads
     #: 0.48 / 0.27 / 0.08 x Eq. 33 at phi_init = 0.3 / 0.4 / 0.5 with v_b = 0.95 / 1.26 / 1.58 x that speed, and
@@ -415,7 +429,12 @@ class Stretch(Protocol):
                 "a free cluster apart and measure no tensile strength. Compress to a higher phi_init or use "
                 "more monomers so the aggregate touches its periodic images.")
         self.phi_init = sim.filling_factor()
-        cs = float(sim.model.network_sound_speed(self.phi_init))
+        if getattr(sim, "polydisperse", False):  # the contacts that carry the tension (a candidate mean radius)
+            from ..aggregates.radii import reduced_radii
+
+            c = sim.contacts()
+            self.contact_radius_start = 2.0 * float(np.mean(reduced_radii(sim.radii, c))) if len(c) else math.nan
+        cs = float(_law(self, sim).network_sound_speed(self.phi_init))
         self.speed_ratio = self.boundary_speed / cs
         check_boundary_speed(self.boundary_speed, cs, self.phi_init, self.allow_dynamic, self.quasi_static_ratio)
         self._check_breaking_speed(sim)
@@ -426,7 +445,7 @@ class Stretch(Protocol):
         """c_s,eff (T19 Eq. 10) is set by the rolling energy; a contact pulled apart moves on the scale
         sqrt(2 E_break / m). Where E_roll >> F_c delta_c (silicate: 183, ice: 12) v_b = 0.2 c_s,eff can
         reach that scale, and the stretch then breaks contacts faster than the network can share the load."""
-        v_break = sim.model.breaking_speed()
+        v_break = _law(self, sim).breaking_speed()
         if v_break is None:
             return
         self.breaking_speed_ratio = self.boundary_speed / v_break
@@ -476,13 +495,14 @@ class Stretch(Protocol):
     def state_dict(self):
         return {"phi_init": self.phi_init, "start_step": self.start_step, "peak": self.peak,
                 "peak_phi": self.peak_phi, "speed_ratio": self.speed_ratio, "stop_reason": self.stop_reason,
-                "breaking_speed_ratio": self.breaking_speed_ratio}
+                "breaking_speed_ratio": self.breaking_speed_ratio, "contact_radius_start": self.contact_radius_start}
 
     def load_state_dict(self, state):
         for k in ("phi_init", "peak", "peak_phi"):
             setattr(self, k, float(state[k]))
         self.speed_ratio = float(state.get("speed_ratio", math.nan))
         self.breaking_speed_ratio = float(state.get("breaking_speed_ratio", math.nan))
+        self.contact_radius_start = float(state.get("contact_radius_start", math.nan))
         self.stop_reason = str(state.get("stop_reason", ""))
         self.start_step = int(state["start_step"])
 
