@@ -143,5 +143,12 @@ def test_raise_paths_the_issue_lists(tmp_path):
     sim.checkpoint(path)
     with h5py.File(path, "r+") as h:
         h.attrs["version"] = 999
+    # an edited attribute no longer matches the checksum (issue 29: it covers attributes)
+    with pytest.raises(ValueError, match="checksum mismatch"):
+        gf.Simulation(x, contacts=[(0, 1)]).restore(path)
+    from granular_fw.preflight import write_checksum
+
+    with h5py.File(path, "r+") as h:
+        write_checksum(h)  # a file written by another version carries its own checksum
     with pytest.raises(ValueError, match="checkpoint version 999"):
         gf.Simulation(x, contacts=[(0, 1)]).restore(path)
