@@ -302,6 +302,8 @@ def predict(cfg, calibrate_now: bool | dict = False, study=None) -> dict:
     else:
         ns = cost["cpu_ns_per_particle_step"]
         out["cost_source"] = f"study, N = {n_cost}: {ns:.0f} ns CPU per particle-step over whole runs"
+        if cfg.scene_radii() is not None and not calibrate_now:  # the calibration steps this run's own kernel
+            out["cost_source"] += " of equal monomers (the polydisperse kernel's cost is measured only by calibrating)"
     speed = share = 1.0
     cal = calibrate(cfg) if calibrate_now is True else (calibrate_now or None)
     if cal is not None:
@@ -326,6 +328,9 @@ def pmax_band(cfg, study=None) -> dict:
     if eq33 is None:
         return {"eq33_Pa": None, "band_source": "this contact law has no Eq. 33: no P_max band"}
     eq33 = float(eq33)
+    if cfg.scene_radii() is not None:  # the study ran equal monomers: its ratios say nothing of unequal ones
+        return {"eq33_Pa": eq33, "band_source": "the accuracy study has equal monomers only, no band for unequal ones; "
+                "Eq. 33 at the median radius"}
     name = getattr(cfg, "accuracy", None)
     entry = study.get("presets", {}).get(name) if name else None
     source = f"preset {name!r}"
