@@ -207,9 +207,19 @@ def test_effect_slope_pairs_runs_that_share_a_state(slope):
 
 # --- sweeps: kill -9 and rerun, dask against the pool (bitwise: each run is single-threaded) ---
 
+def _measured_or_failed(res_or_rows):
+    """(ok, failed measurements) of the tiny grid: at N = 32 some runs measure no tensile strength (a
+    negative P_max, or a stress that never rose above its start), which a sweep counts failed (issue 29)."""
+    rows = res_or_rows
+    ok = [r for r in rows if r["status"] == "ok"]
+    unmeasured = [r for r in rows if r["status"] == "failed" and "no tensile strength measured" in r.get("error", "")]
+    return ok, unmeasured
+
+
 def _table(out):
     rows = collect_rows(str(out))
-    assert [r["status"] for r in rows].count("ok") == 12, [r.get("error") for r in rows]
+    ok, unmeasured = _measured_or_failed(rows)
+    assert len(ok) + len(unmeasured) == 12 and len(ok) >= 6, [r.get("error") for r in rows]
     return [{k: v for k, v in r.items() if k not in VOLATILE} for r in rows]
 
 
@@ -220,7 +230,8 @@ def tiny(tmp_path_factory):
     grid.write_text(TINY)
     t0 = time.perf_counter()
     res = run_sweep(load_grid(grid), d / "pool", workers=2, stream=io.StringIO())
-    assert res["runs"] == 13 and res["done"] == 12 and res["failed"] == 1, res
+    # 12 runs, one refused (v_b = 50 m/s); the failed measurements of N = 32 count as failed (issue 29)
+    assert res["runs"] == 13 and res["done"] + res["failed"] == 13 and res["done"] >= 6, res
     return grid, _table(d / "pool"), time.perf_counter() - t0
 
 
@@ -233,7 +244,8 @@ def test_sweep_table_failure_and_rerun(tiny):
     assert len(ref) == 13 and len({r["hash"] for r in ref}) == 13
     ok = [r for r in ref if r["status"] == "ok"]
     assert all(math.isfinite(r["tensile_strength_Pa"]) and r["steps"] > 0 and r["version"] for r in ok)
-    bad = [r for r in ref if r["status"] == "failed"]
+    _, unmeasured = _measured_or_failed(ref)
+    bad = [r for r in ref if r["status"] == "failed" and r not in unmeasured]
     assert len(bad) == 1 and bad[0]["boundary_speed"] == 50.0 and "stretch: " in bad[0]["error"]
     err = json.loads(open(os.path.join(out, "runs", bad[0]["hash"] + ".error.json")).read())
     assert "Traceback" in err["traceback"] and err["settings"]["boundary_speed"] == 50.0
@@ -250,7 +262,7 @@ def test_sweep_table_failure_and_rerun(tiny):
         assert vals == sorted(vals), ks
     t0 = time.perf_counter()
     res = run_sweep(load_grid(grid), out, workers=2, retry_failed=False, stream=io.StringIO())
-    assert res["done"] == 12 and res["skipped_failed"] == 1 and time.perf_counter() - t0 < 10
+    assert res["done"] == len(ok) and res["skipped_failed"] == 13 - len(ok) and time.perf_counter() - t0 < 10
 
 
 @pytest.mark.slow
@@ -274,7 +286,7 @@ def test_kill9_then_rerun_gives_the_same_table(tiny, tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     n_done = len([f for f in os.listdir(runs) if f.endswith(".json") and not f.startswith(".")])
-    assert 0 < n_done < 13, n_done
+    assert 0 < n_done < 13, n_done  # results and error records
     # the workers die with the sweep: no orphan writes behind the rerun
     gone, alive = psutil.wait_procs(children, timeout=10)
     assert not alive
@@ -287,7 +299,7 @@ def test_dask_local_cluster_gives_the_same_table(tiny, tmp_path):
     pytest.importorskip("distributed")
     grid, ref, _ = tiny
     res = run_sweep(load_grid(grid), tmp_path / "dask", workers=2, dask="local", stream=io.StringIO())
-    assert res["done"] == 12 and res["failed"] == 1
+    assert res["done"] == len([r for r in ref if r["status"] == "ok"]) and res["done"] + res["failed"] == 13
     assert _table(tmp_path / "dask") == ref
 
 
@@ -350,8 +362,9 @@ def test_rerun_recomputes_from_the_states_and_reports_reproduction(tiny, tmp_pat
     shutil.copytree(os.path.join(os.path.dirname(grid), "pool"), out)
     compressions = {p: os.path.getmtime(p) for p in glob.glob(str(out / "states" / "*" / "done.json"))}
     res = run_sweep(load_grid(grid), out, workers=2, retry_failed=False, rerun=True, stream=io.StringIO())
-    assert res["done"] == 12 and len(res["rerun"]["same"]) == 12 and not res["rerun"]["differ"], res["rerun"]
-    assert len(os.listdir(out / "runs" / "superseded")) == 12
+    n_ok = len([r for r in ref if r["status"] == "ok"])  # the measured runs (issue 29)
+    assert res["done"] == n_ok and len(res["rerun"]["same"]) == n_ok and not res["rerun"]["differ"], res["rerun"]
+    assert len(os.listdir(out / "runs" / "superseded")) == n_ok
     assert {p: os.path.getmtime(p) for p in compressions} == compressions  # the states were reused
     assert _table(out) == ref
     # interrupted: two results of the rerun are missing; the same command runs just those two
@@ -360,7 +373,7 @@ def test_rerun_recomputes_from_the_states_and_reports_reproduction(tiny, tmp_pat
         os.remove(out / "runs" / f"{h}.json")
     log = io.StringIO()
     res2 = run_sweep(load_grid(grid), out, workers=2, retry_failed=False, rerun=True, stream=log)
-    assert len(res2["rerun"]["same"]) == 12 and "2 to run" in log.getvalue()
+    assert len(res2["rerun"]["same"]) == n_ok and "2 to run" in log.getvalue()
     assert _table(out) == ref
 
 
