@@ -407,9 +407,10 @@ def _pair_driver(pair_chunk, nd):
         nch = (pi.shape[0] + CHUNK - 1) // CHUNK
         part_d = np.zeros((max(nch, 1), nd))
         part_v = np.zeros((max(nch, 1), 12))
+        rad = np.zeros(1)  # the monodisperse kernel reads no radii
         for r in range(reps):
             for c in prange(nch):
-                pair_chunk(c, False, p, x, v, rot, box, pi, pj, touching, hist, fc, ti, tj, dt, part_d, part_v)
+                pair_chunk(c, False, p, x, v, rot, box, pi, pj, touching, hist, fc, ti, tj, dt, part_d, part_v, rad)
         return part_d.sum() + part_v.sum()
 
     return drive
@@ -646,7 +647,7 @@ def engine_direct(s, *, nsteps, phase, skin=None, calls=5):
                 s.tau.copy(), s.rot.copy(), s.disp.copy(), 1.0 / m.mass, 1.0 / m.moment_of_inertia, m.mass,
                 s.box.copy(), s.box_ref.copy(), 1e300 if skin is None else skin, s.pi, s.pj, s.touching.copy(),
                 s.hist.copy(), s.fc.copy(), s.ti.copy(), s.tj.copy(), s.inc_start, s.inc, s.diss_total.copy(),
-                s.work.copy(), s.accum.copy(), s.counters.copy()]
+                s.work.copy(), s.accum.copy(), s.counters.copy(), s._rad_arg]
         t0 = _clock()
         s._advance(*args)
         t = _clock() - t0

@@ -61,11 +61,19 @@ class Simulation:
     skin : neighbour-list skin [m] (default 0.3 r0: fewer rebuilds for a few more listed pairs)
     threads : numba threads (default: numba's default)
     parallel : compile the threaded step (default: N >= 2048; small scenes are faster serial)
+    radii : (N,) per-particle radii [m] (default: every monomer at ``model.radius``). Unequal radii
+        compile the polydisperse kernel (docs/polydisperse.md): each pair's constants at its reduced
+        radius and mass, masses and moments of inertia per particle, dt from the smallest pair; radii
+        all equal to ``model.radius`` compile the monodisperse kernel, bitwise the same as without them
     """
+
+    #: radii must lie within this factor of ``model.radius`` (the pair constants are exact at any ratio,
+    #: but the neighbour cutoff, the skin and the time step follow the extremes of the distribution)
+    RADIUS_RATIO = 20.0
 
     def __init__(self, positions, velocities=None, spins=None, *, model="jkr_dt", boundary="open",
                  integrator="velocity_verlet", observers=(), dt=None, effects=None, contacts=None,
-                 skin=None, threads=None, parallel=None):
+                 skin=None, threads=None, parallel=None, radii=None):
         self.operations = Operations(
             model=registry.resolve("contact_models", model, ContactModel),
             integrator=registry.resolve("integrators", integrator, Integrator),
@@ -81,12 +89,14 @@ class Simulation:
         particles = Particles.at_rest(np.ascontiguousarray(x), _array("velocities", velocities, n),
                                       _array("spins", spins, n))
         self.effects = self._choose_effects(effects)
-        dt = self.integrator.check_dt(self.model.default_dt() if dt is None else float(dt), self.model)
         r0 = self.model.radius
-        self.skin = 0.3 * r0 if skin is None else float(skin)
+        self._set_radii(radii, n, r0)
+        dt = self._check_dt(dt)
+        self.skin = 0.3 * self._rmin if skin is None else float(skin)
         if not (self.skin > 0 and math.isfinite(self.skin)):
             raise ValueError(f"skin must be a finite length > 0 [m], got {skin!r}")
-        self.rc = self.model.interaction_range() + self.skin
+        # the largest pair's range: 2 r0 + delta_c scaled up (delta_c grows as R^(1/3), slower than r)
+        self.rc = self.model.interaction_range() * max(1.0, self._rmax / r0) + self.skin
         self.threads = threads
         self.parallel = (n >= 2048) if parallel is None else bool(parallel)
         box = np.ascontiguousarray(self.boundary.initial_box(particles.x), dtype=np.float64)
@@ -101,8 +111,11 @@ class Simulation:
         self._wrap_initial()
         # refuse inputs the model cannot integrate (coincident or deeply overlapping monomers, dt or k_n
         # past their stability bounds) and warn where the physics leaves its validity (docs/hard_cases.md)
-        checks.check_scene(self.x, self.v, self.model, self.dt, self.box_lengths,
-                           self.boundary.motion(self.box)["image_velocity"])
+        if self.polydisperse:
+            _check_poly_scene(self)
+        else:
+            checks.check_scene(self.x, self.v, self.model, self.dt, self.box_lengths,
+                               self.boundary.motion(self.box)["image_velocity"])
         self._seed = None if contacts is None else np.asarray(contacts, dtype=np.int64).reshape(-1, 2)
         if self._seed is not None and (self._seed.min(initial=0) < 0 or self._seed.max(initial=0) >= n):
             raise ValueError(f"contacts must index particles 0..{n - 1}")
@@ -110,6 +123,50 @@ class Simulation:
         self._primed = False
         self._t0, self._s0 = 0.0, 0
         self._parts = self._part_ids()
+
+    # ------------------------------------------------------------------ radii
+    def _set_radii(self, radii, n, r0):
+        """Per-particle radii, masses and moments of inertia; ``polydisperse`` unless all equal r0."""
+        from .contact.pairs import check_radii
+
+        m = self.model
+        if radii is None:
+            r = np.full(n, float(r0))
+        else:
+            r = check_radii(radii, r0, self.RADIUS_RATIO)
+            if r.shape != (n,):
+                raise ValueError(f"radii must have shape ({n},), got {np.shape(radii)}")
+        self.polydisperse = bool(np.any(r != r0))
+        if self.polydisperse and not hasattr(m, "parts"):
+            raise TypeError(f"{type(m).__name__} has no polydisperse kernel (a law composed from parts has one, "
+                            "docs/polydisperse.md): give every monomer the radius model.radius")
+        self.radii = r
+        self._rmin, self._rmax = float(r.min()), float(r.max())
+        scale = r / r0
+        self.masses = m.mass * scale**3
+        self.moments_of_inertia = m.moment_of_inertia * scale**5  # (2/5) m r^2, one density
+        if self.polydisperse:
+            self._inv_m, self._inv_I, self._mass_arg = 1.0 / self.masses, 1.0 / self.moments_of_inertia, self.masses
+            self._rad_arg = r
+        else:
+            self._inv_m, self._inv_I, self._mass_arg = 1.0 / m.mass, 1.0 / m.moment_of_inertia, m.mass
+            self._rad_arg = np.zeros(1)
+
+    def _check_dt(self, dt):
+        """dt (default 0.1 t_c) and its bound scale with the smallest pair's t_c ~ r^(7/6) (T19 Eq. 6 at
+        R = r_min/2, mu = m_min/2: the pair of two smallest monomers has the shortest t_c)."""
+        m = self.model
+        f = (self._rmin / m.radius) ** (7.0 / 6.0) if self._rmin < m.radius else 1.0
+        if dt is None:
+            dt = m.default_dt() * f
+        dt = float(dt)
+        bound = m.max_stable_dt() * f
+        if f == 1.0:
+            return self.integrator.check_dt(dt, m)
+        if not (dt > 0 and dt <= bound):
+            raise ValueError(f"dt = {dt:.4g} s is outside the stable range (0, {bound:.4g}] s of the smallest pair "
+                             f"(r = {self._rmin:.4g} m; default {m.default_dt() * f:.4g} s)")
+        return dt
 
     # ------------------------------------------------------------------ operations after construction
     def _compile_observers(self) -> int:
@@ -216,7 +273,9 @@ class Simulation:
         return self.boundary.edges(self.box)
 
     def filling_factor(self) -> float:
-        """phi = N (4/3) pi r0^3 / V (T19 Eq. 24)."""
+        """phi = N (4/3) pi r0^3 / V (T19 Eq. 24); polydisperse: sum_i (4/3) pi r_i^3 / V."""
+        if self.polydisperse:
+            return float(4.0 / 3.0 * math.pi * np.sum(self.radii**3) / self.volume)
         return float(physics.filling_factor(self.n, self.model.radius, self.volume))
 
     def _wrap_initial(self):
@@ -230,10 +289,11 @@ class Simulation:
     def _build(self):
         first_half, second_half = self.integrator.build_kernels()
         advance_box, wrap = self.boundary.build_kernels()
-        pair = _pair_kernel(self.model, self.effects, self.ledger_on)
+        pair = _pair_kernel(self.model, self.effects, self.ledger_on, self.polydisperse)
         self._advance, self._rebuild_fn = builder.build_advance(
             pair, first_half, second_half, advance_box, wrap, len(self.model.dissipation_channels),
             self.virial_on, self.ledger_on, self.model.uses_relative_velocity, self.parallel, self.reducers,
+            self.polydisperse,
         )
         self._params = self.model.params()
 
@@ -262,9 +322,9 @@ class Simulation:
         while True:
             done, stopped = self._advance(
                 remaining, phase, st.dt, self._params, p.x, p.v, p.w, p.f, p.tau, p.rot, p.disp,
-                1.0 / m.mass, 1.0 / m.moment_of_inertia, m.mass, st.box, st.box_ref, self.skin,
+                self._inv_m, self._inv_I, self._mass_arg, st.box, st.box_ref, self.skin,
                 c.pi, c.pj, c.touching, c.hist, c.fc, c.ti, c.tj, c.inc_start, c.inc,
-                t.diss_total, t.work, t.accum, t.counters,
+                t.diss_total, t.work, t.accum, t.counters, self._rad_arg,
             )
             remaining -= done
             if not stopped:
@@ -342,6 +402,9 @@ class Simulation:
         """{"kinetic_translational": (m/2) sum v^2, "kinetic_rotational": (I/2) sum omega^2} [J]: the
         ledger's kinetic channels alone, without its pass over the contacts."""
         m = self.model
+        if self.polydisperse:
+            return {"kinetic_translational": 0.5 * float(np.sum(self.masses * np.sum(self.v * self.v, axis=1))),
+                    "kinetic_rotational": 0.5 * float(np.sum(self.moments_of_inertia * np.sum(self.w * self.w, axis=1)))}
         return {"kinetic_translational": 0.5 * m.mass * float(np.sum(self.v * self.v)),
                 "kinetic_rotational": 0.5 * m.moment_of_inertia * float(np.sum(self.w * self.w))}
 
@@ -350,7 +413,8 @@ class Simulation:
         self.prime()
         m = self.model
         out = self.kinetic_energies()
-        stored = _energy_pass(m, self.effects, self.parallel)(self._params, self.x, self.box, self.pi, self.pj, self.touching, self.hist)
+        stored = _energy_pass(m, self.effects, self.parallel, self.polydisperse)(
+            self._params, self.x, self.box, self.pi, self.pj, self.touching, self.hist, self._rad_arg)
         for c, name in enumerate(m.stored_channels):
             out["stored_" + name] = float(stored[c])
         if self.ledger_on:
@@ -393,11 +457,16 @@ class Simulation:
         return self.state.totals.accum[a:a + k].copy()
 
     def linear_momentum(self):
+        if self.polydisperse:
+            return (self.masses[:, None] * self.v).sum(axis=0)
         return self.model.mass * self.v.sum(axis=0)
 
     def angular_momentum(self):
-        """sum_i (x_i x m v_i + I omega_i) about the origin (free clusters)."""
+        """sum_i (x_i x m_i v_i + I_i omega_i) about the origin (free clusters)."""
         m = self.model
+        if self.polydisperse:
+            return (np.cross(self.x, self.masses[:, None] * self.v).sum(axis=0)
+                    + (self.moments_of_inertia[:, None] * self.w).sum(axis=0))
         return m.mass * np.cross(self.x, self.v).sum(axis=0) + m.moment_of_inertia * self.w.sum(axis=0)
 
     # ------------------------------------------------------------------ checkpoints
@@ -450,23 +519,49 @@ def _observer_list(observers) -> list:
         raise TypeError(f"observers must be a list of observers, got {type(observers).__name__} {observers!r}") from None
 
 
-def _pair_kernel(model, effects, ledger):
-    key = (type(model), effects, bool(ledger))
+def _pair_kernel(model, effects, ledger, poly=False):
+    key = (type(model), effects, bool(ledger)) + ((type(model.params()),) if poly else ())
     cache = _PAIR_CACHE
     if key not in cache:
-        cache[key] = model.build_pair_kernel(effects, ledger)
+        cache[key] = model.build_pair_kernel(effects, ledger, polydisperse=True) if poly else \
+            model.build_pair_kernel(effects, ledger)
     return cache[key]
 
 
-def _energy_pass(model, effects, parallel):
-    key = (type(model), effects, bool(parallel))
+def _energy_pass(model, effects, parallel, poly=False):
+    key = (type(model), effects, bool(parallel)) + ((type(model.params()),) if poly else ())
     if key not in _ENERGY_CACHE:
-        kkey = (type(model), effects)
+        kkey = (type(model), effects) + key[3:]
         if kkey not in _ENERGY_KERNELS:
-            _ENERGY_KERNELS[kkey] = model.build_energy_kernel(effects)
+            _ENERGY_KERNELS[kkey] = model.build_energy_kernel(effects, polydisperse=True) if poly else \
+                model.build_energy_kernel(effects)
         kern = _ENERGY_KERNELS[kkey]
-        _ENERGY_CACHE[key] = builder.build_energy_pass(kern, len(model.stored_channels), bool(parallel))
+        _ENERGY_CACHE[key] = builder.build_energy_pass(kern, len(model.stored_channels), bool(parallel), bool(poly))
     return _ENERGY_CACHE[key]
+
+
+def _check_poly_scene(sim):
+    """check_scene for unequal radii: the model and time-step checks as they are, the starting overlaps
+    against r_i + r_j (deep above 0.1 R of the pair, or 2 delta0 at R if larger), the velocity checks
+    at the smallest monomer's scales."""
+    if not checks._ENABLED[0]:
+        return
+    m = sim.model
+    checks.check_model_validity(m)
+    checks.check_damping(m, sim.dt)
+    r = sim.radii
+    pairs, d = checks.close_pairs(sim.x, 2.0 * sim._rmax, sim.box_lengths)
+    if len(pairs):
+        ri, rj = r[pairs[:, 0]], r[pairs[:, 1]]
+        R = ri * rj / (ri + rj)
+        lim = np.maximum(0.1 * R, 2.0 * m.constants.delta0 * np.cbrt(2.0 * R / m.radius))
+        deep = (ri + rj - d) > lim
+        if np.any(d < 1e-9 * m.radius) or np.any(deep):
+            q = int(np.argmax(ri + rj - d - lim))
+            i, j = (int(t) for t in pairs[q])
+            raise ValueError(f"particles {i} and {j} overlap by {(ri[q] + rj[q] - d[q]):.3g} m (radii {ri[q]:.4g} and "
+                             f"{rj[q]:.4g} m, centre distance {d[q]:.4g} m); starting overlaps must stay below "
+                             f"{lim[q]:.3g} m for that pair (hit-and-stick contacts sit at r_i + r_j)")
 
 
 _PAIR_CACHE: dict = {}

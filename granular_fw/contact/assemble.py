@@ -21,6 +21,7 @@ from numba import njit
 
 from ._vec import add, axpy, rotate, scale, sub
 from .compose import OVERLAP_FIELD, POINTER_FIELDS
+from .pairs import build_pair_params
 
 ZERO3 = (0.0, 0.0, 0.0)
 _BUILD_COUNT = [0]
@@ -74,14 +75,26 @@ class _Layout:
         self.on = on
         self.law = law
 
-    def role(self, slot, role):
-        return self.law.kernel(slot, role) if slot in self.on else _absent
+    def role(self, slot, role, poly=False):
+        """The role's kernel; with ``poly`` its unequal-sphere form where the part has one."""
+        if slot not in self.on:
+            return _absent
+        part = self.on[slot]
+        if poly and role in part.pair_roles:
+            return getattr(part, part.pair_roles[role])
+        return self.law.kernel(slot, role)
 
 
-def build_pair(law, effects, ledger):
-    """The pair kernel of ``law`` (a ComposedContactModel class) with only ``effects`` compiled in."""
+def build_pair(law, effects, ledger, params_type=None):
+    """The pair kernel of ``law`` (a ComposedContactModel class) with only ``effects`` compiled in.
+
+    ``params_type`` (the law's parameter class) builds the polydisperse kernel: two more arguments,
+    the radii r_i, r_j, make the pair's parameters (contact/pairs.py) and pick the unequal-sphere roles;
+    without it the kernel is the monodisperse one, unchanged."""
     L = _Layout(law, effects)
     LEDGER = bool(ledger)
+    POLY = params_type is not None
+    pair_params = build_pair_params(law, params_type)[0] if POLY else _absent
     DAMPING, T_PTR, T_VEC, R_PTR, TWISTING, POINTERS = L.damping, L.t_ptr, L.t_vec, L.r_ptr, L.twisting, L.pointers
     N_STATE = bool(L.normal.history)
     MIDPOINT = bool(L.normal.midpoint_rule)
@@ -95,35 +108,46 @@ def build_pair(law, effects, ledger):
     friction_load = L.role("normal", "friction_load") if T_VEC else _absent
     damping_force, damping_dissipation = L.role("damping", "force"), L.role("damping", "dissipation")
     if T_PTR:
-        t_yield, t_energy, t_force, t_excess = (L.role("tangential", r) for r in ("yield", "energy", "force", "excess"))
+        t_yield, t_energy, t_force, t_excess = (L.role("tangential", r, POLY) for r in ("yield", "energy", "force",
+                                                                                       "excess"))
         t_spring = _absent
     else:
         t_spring, t_energy = L.role("tangential", "spring"), L.role("tangential", "energy")
         t_yield = t_force = t_excess = _absent
-    r_yield, r_energy, r_torque, r_excess = (L.role("rolling", r) for r in ("yield", "energy", "torque", "excess"))
+    r_yield, r_energy, r_torque, r_excess = (L.role("rolling", r, POLY) for r in ("yield", "energy", "torque",
+                                                                                   "excess"))
     w_yield, w_energy, w_torque, w_dissipation = (
         L.role("twisting", r) for r in ("yield", "energy", "torque", "dissipation"))
 
-    def springs(p, ni, nj, n):
+    def springs(p, ni, nj, n, ri, rj):
         """Energy of the pointer springs (sliding and rolling share the pointers)."""
         e = 0.0
         if T_PTR:
-            e += t_energy(p, ni, nj, n)
+            if POLY:
+                e += t_energy(p, ni, nj, n, ri, rj)
+            else:
+                e += t_energy(p, ni, nj, n)
         if R_PTR:
             e += r_energy(p, ni, nj)
         return e
 
     springs = unique_njit(springs, law, effects, LEDGER)
 
-    def pair(p, k, touching, hist, dx, dy, dz, dvx, dvy, dvz,
-             thix, thiy, thiz, thjx, thjy, thjz, dt, fc, ti, tj, diss, row):
+    def pair(p0, k, touching, hist, dx, dy, dz, dvx, dvy, dvz,
+             thix, thiy, thiz, thjx, thjy, thjz, dt, fc, ti, tj, diss, row, ri=0.0, rj=0.0):
+        if POLY:
+            p = pair_params(p0, ri, rj)  # r0 -> 2R, contact distance r_i + r_j, every constant at R, mu
+            rsum = ri + rj
+        else:
+            p = p0
+            rsum = 2.0 * p0.r0
         d2 = dx * dx + dy * dy + dz * dz
         if touching == 0 and d2 > p.contact_distance_sq:
             return 0
         d = math.sqrt(d2)
         inv_d = 1.0 / d  # one division for the three components
         n = (dx * inv_d, dy * inv_d, dz * inv_d)
-        delta = 2.0 * p.r0 - d
+        delta = rsum - d
         made = touching != 1
         if touching == 1:
             ni = n
@@ -158,7 +182,7 @@ def build_pair(law, effects, ledger):
                     od = math.sqrt(ox * ox + oy * oy + oz * oz)
                     lost += springs(p, (hist[k, C_P], hist[k, C_P + 1], hist[k, C_P + 2]),
                                     (hist[k, C_P + 3], hist[k, C_P + 4], hist[k, C_P + 5]),
-                                    (ox / od, oy / od, oz / od))
+                                    (ox / od, oy / od, oz / od), ri, rj)
                 if T_VEC:
                     lost += t_energy(p, s)
                 if TWISTING:
@@ -195,7 +219,7 @@ def build_pair(law, effects, ledger):
                 ex = dx - dt * dvx
                 ey = dy - dt * dvy
                 ez = dz - dt * dvz
-                delta_old = 2.0 * p.r0 - math.sqrt(ex * ex + ey * ey + ez * ez)
+                delta_old = rsum - math.sqrt(ex * ex + ey * ey + ez * ez)
         x = normal_state(p, delta, x_old)
         fn = normal_force(p, x)
         if made:
@@ -226,21 +250,32 @@ def build_pair(law, effects, ledger):
         # all spring energy it causes less the spring energy of the excess: that is yield force x slip,
         # the work velocity Verlet's trapezoid rule actually removes (docs/model.md, "ledger").
         if T_PTR:
-            mi, mj, excess = t_yield(p, ni, nj, n)
+            if POLY:
+                mi, mj, excess = t_yield(p, ni, nj, n, ri, rj)
+            else:
+                mi, mj, excess = t_yield(p, ni, nj, n)
             if excess > 0.0:
                 if LEDGER:
-                    diss[row, D_T] += springs(p, ni, nj, n) - springs(p, mi, mj, n) - t_excess(p, excess)
+                    diss[row, D_T] += (springs(p, ni, nj, n, ri, rj) - springs(p, mi, mj, n, ri, rj)
+                                       - t_excess(p, excess))
                 ni = mi
                 nj = mj
         if R_PTR:
-            mi, mj, excess = r_yield(p, ni, nj)
+            if POLY:
+                mi, mj, excess = r_yield(p, ni, nj, ri, rj)
+            else:
+                mi, mj, excess = r_yield(p, ni, nj)
             if excess > 0.0:
                 if LEDGER:
-                    diss[row, D_R] += springs(p, ni, nj, n) - springs(p, mi, mj, n) - r_excess(p, excess)
+                    diss[row, D_R] += (springs(p, ni, nj, n, ri, rj) - springs(p, mi, mj, n, ri, rj)
+                                       - r_excess(p, excess))
                 ni = mi
                 nj = mj
         if T_PTR:
-            fs, tsi, tsj = t_force(p, ni, nj, n, d)
+            if POLY:
+                fs, tsi, tsj = t_force(p, ni, nj, n, d, ri, rj)
+            else:
+                fs, tsi, tsj = t_force(p, ni, nj, n, d)
             f = add(f, fs)
             tqi = add(tqi, tsi)
             tqj = add(tqj, tsj)
@@ -286,22 +321,31 @@ def build_pair(law, effects, ledger):
             tj[k, a] = tqj[a]
         return 1
 
-    return unique_njit(pair, law, effects, LEDGER)
+    return unique_njit(pair, law, effects | ({"poly"} if POLY else set()), LEDGER)
 
 
-def build_energy(law, effects):
-    """The stored-energy kernel ``energy(p, k, hist, dx, dy, dz, out)`` per ``law.stored_channels``."""
+def build_energy(law, effects, params_type=None):
+    """The stored-energy kernel ``energy(p, k, hist, dx, dy, dz, out)`` per ``law.stored_channels``
+    (with ``params_type``, the polydisperse one: ``energy(p, k, hist, dx, dy, dz, out, ri, rj)``)."""
     L = _Layout(law, effects)
+    POLY = params_type is not None
+    pair_params = build_pair_params(law, params_type)[0] if POLY else _absent
     T_PTR, T_VEC, R_PTR, TWISTING, POINTERS = L.t_ptr, L.t_vec, L.r_ptr, L.twisting, L.pointers
     N_STATE = bool(L.normal.history)
     C_P, C_N, C_T, C_PHI = L.c_ptr, L.c_n, L.c_t, L.c_phi
     S_N, S_T, S_R, S_W = (L.s[s] for s in ("normal", "tangential", "rolling", "twisting"))
     normal_energy = L.role("normal", "energy")
-    t_energy = L.role("tangential", "energy")
+    t_energy = L.role("tangential", "energy", POLY)
     r_energy = L.role("rolling", "energy")
     w_energy = L.role("twisting", "energy")
 
-    def energy(p, k, hist, dx, dy, dz, out):
+    def energy(p0, k, hist, dx, dy, dz, out, ri=0.0, rj=0.0):
+        if POLY:
+            p = pair_params(p0, ri, rj)
+            rsum = ri + rj
+        else:
+            p = p0
+            rsum = 2.0 * p0.r0
         d = math.sqrt(dx * dx + dy * dy + dz * dz)
         n = (dx / d, dy / d, dz / d)
         ni = n
@@ -312,9 +356,12 @@ def build_energy(law, effects):
         if N_STATE:
             out[S_N] += normal_energy(p, hist[k, C_N])
         else:
-            out[S_N] += normal_energy(p, 2.0 * p.r0 - d)
+            out[S_N] += normal_energy(p, rsum - d)
         if T_PTR:
-            out[S_T] += t_energy(p, ni, nj, n)
+            if POLY:
+                out[S_T] += t_energy(p, ni, nj, n, ri, rj)
+            else:
+                out[S_T] += t_energy(p, ni, nj, n)
         if T_VEC:
             out[S_T] += t_energy(p, (hist[k, C_T], hist[k, C_T + 1], hist[k, C_T + 2]))
         if R_PTR:
@@ -322,4 +369,4 @@ def build_energy(law, effects):
         if TWISTING:
             out[S_W] += w_energy(p, hist[k, C_PHI])
 
-    return unique_njit(energy, law, effects, True)
+    return unique_njit(energy, law, effects | ({"poly"} if POLY else set()), True)

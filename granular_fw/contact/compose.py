@@ -84,6 +84,14 @@ class Part:
     derived_options: ClassVar[tuple] = ()
     #: role -> attribute name, where it is not f"{slot}_{role}"
     names: ClassVar[dict] = {}
+    #: polydisperse scenes (docs/polydisperse.md): each runtime parameter's value for a pair of radii
+    #: r_i, r_j is its reference value times (R/R_ref)^a (mu/mu_ref)^b, name -> (a, b), with the reduced
+    #: radius R = r_i r_j/(r_i + r_j) and mass mu = m_i m_j/(m_i + m_j) (3a, 2b integers); every
+    #: parameter the part gives must be named, (0, 0) where it does not depend on the pair
+    pair_scaling: ClassVar[dict] = {}
+    #: role -> attribute name of its unequal-sphere form (two extra arguments r_i, r_j), for a role
+    #: whose kinematics needs each sphere's own radius (contact points at r_i n_i, r_j n_j)
+    pair_roles: ClassVar[dict] = {}
 
     @classmethod
     def roles(cls) -> tuple:
@@ -407,19 +415,35 @@ class ComposedContactModel(ContactModel):
         """Effects whose part contributes nothing with this law's values (e.g. damping at k_n = 0)."""
         return frozenset(p.effect for s, p in self.parts().items() if s != "normal" and p.is_null(self))
 
-    def build_pair_kernel(self, effects, ledger=True):
+    def build_pair_kernel(self, effects, ledger=True, polydisperse=False):
         from .assemble import build_pair
 
-        return build_pair(type(self), self.check_effects(effects), bool(ledger))
+        ptype = pair_params_type(self, effects) if polydisperse else None
+        return build_pair(type(self), self.check_effects(effects), bool(ledger), ptype)
 
-    def build_energy_kernel(self, effects):
+    def build_energy_kernel(self, effects, polydisperse=False):
         from .assemble import build_energy
 
-        return build_energy(type(self), self.check_effects(effects))
+        ptype = pair_params_type(self, effects) if polydisperse else None
+        return build_energy(type(self), self.check_effects(effects), ptype)
 
     def describe(self) -> str:
         parts = ", ".join(f"{s}={p.__name__}" for s, p in self.parts().items())
         return super().describe()[:-1] + f"; {parts})"
+
+
+def pair_params_type(model, effects):
+    """The parameter class of ``model`` after checking that every enabled part scales each parameter it
+    gives (``Part.pair_scaling``): a polydisperse kernel is never built on a guess."""
+    values = model.param_values()
+    on = [p for s, p in type(model).parts().items() if p.effect in model.check_effects(effects)]
+    for part in on:
+        missing = sorted(set(part.param_values(model)) - set(part.pair_scaling))
+        if missing:
+            raise TypeError(f"{part.__name__} cannot run a polydisperse scene: declare how its parameters "
+                            f"{missing} scale with the pair's reduced radius and mass in {part.__name__}.pair_scaling "
+                            "(docs/polydisperse.md), or give all monomers one radius")
+    return type(model.params()) if values else None
 
 
 def _require(cls, slot, role, user):

@@ -103,10 +103,13 @@ def _first_half_done(work, part_n, npc, box, box_ref, L0, L1, L2):
 
 @functools.cache
 def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, virial, ledger, uses_velocity,
-                  parallel=True, reducers=()):
+                  parallel=True, reducers=(), poly=False):
     """The compiled step (see the module docstring) and its rebuild. ``reducers``: the ContactReducer
     classes observers declare; their running totals follow the fixed layout in ``accum`` (from
-    ``ACCUM_SIZE``, in the order given)."""
+    ``ACCUM_SIZE``, in the order given). ``poly``: the polydisperse step (``pair`` is the law's
+    polydisperse kernel; ``inv_m``, ``inv_I`` and ``mass`` are per-particle arrays, ``rad`` the radii);
+    the monodisperse step passes scalars and a dummy ``rad``, and is unchanged."""
+    POLY = bool(poly)
     VIRIAL = bool(virial)
     NRED = sum(r.size for r in reducers)
     LEDGER = bool(ledger)
@@ -115,11 +118,11 @@ def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, viri
     # small scenes run serial: a parallel region costs ~10 us to launch, more than their whole step
     PAR = bool(parallel)
     pair_chunk, first_only, gather_only, gather_second, gather_second_first = build_passes(
-        pair, first_half, second_half, wrap, n_diss, virial, ledger, uses_velocity, tuple(reducers))
+        pair, first_half, second_half, wrap, n_diss, virial, ledger, uses_velocity, tuple(reducers), POLY)
 
     def advance(nsteps, phase, dt, p, x, v, w, f, tau, rot, disp, inv_m, inv_I, mass, box, box_ref,
                 skin, pi, pj, touching, hist, fc, ti, tj, inc_start, inc,
-                diss_total, work, accum, counters):
+                diss_total, work, accum, counters, rad):
         """Run up to ``nsteps`` steps; returns (steps done, True if it stopped for a rebuild).
 
         ``phase`` 0 starts a step; 1 resumes a step whose first half is done (after a rebuild);
@@ -155,6 +158,10 @@ def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, viri
         tj = borrowed(tj)
         inc_start = borrowed(inc_start)
         inc = borrowed(inc)
+        if POLY:
+            mfac = 1.0  # the particle passes weight the kinetic sums by each mass
+        else:
+            mfac = mass
         done = 0
         first = phase == 2
         if phase == 0:
@@ -167,13 +174,14 @@ def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, viri
             advance_box(box, dt)
             for c1 in prange(npc):
                 first_only(c1, x, v, w, f, tau, rot, disp, inv_m, inv_I, dt, box, inc_start, inc, touching,
-                           fc, ti, tj, part_n)
+                           fc, ti, tj, part_n, mass)
             if _first_half_done(work, part_n, npc, box, box_ref, L0, L1, L2) > skin:
                 return done, True
         while True:
             # ---- pair pass (the first half of this step is done)
             for c2 in prange(nch):
-                pair_chunk(c2, first, p, x, v, rot, box, pi, pj, touching, hist, fc, ti, tj, dt, part_d, part_v)
+                pair_chunk(c2, first, p, x, v, rot, box, pi, pj, touching, hist, fc, ti, tj, dt, part_d, part_v,
+                           rad)
             # values of this step that the next step's box motion overwrites
             dl0 = work[W_DL]
             dl1 = work[W_DL + 1]
@@ -185,7 +193,7 @@ def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, viri
             if first:
                 for c3 in prange(npc):
                     gather_only(c3, x, v, w, f, tau, rot, disp, inv_m, inv_I, dt, box, inc_start, inc, touching,
-                                fc, ti, tj, part_n)
+                                fc, ti, tj, part_n, mass)
             elif more:
                 L0 = box[0]
                 L1 = box[1]
@@ -193,11 +201,11 @@ def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, viri
                 advance_box(box, dt)
                 for c4 in prange(npc):
                     gather_second_first(c4, x, v, w, f, tau, rot, disp, inv_m, inv_I, dt, box, inc_start, inc,
-                                        touching, fc, ti, tj, part_n)
+                                        touching, fc, ti, tj, part_n, mass)
             else:
                 for c5 in prange(npc):
                     gather_second(c5, x, v, w, f, tau, rot, disp, inv_m, inv_I, dt, box, inc_start, inc, touching,
-                                  fc, ti, tj, part_n)
+                                  fc, ti, tj, part_n, mass)
             if not first:
                 counters[C_STEP] += 1
                 done += 1
@@ -215,7 +223,7 @@ def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, viri
                     sz += part_v[c, 11]
                 if not first:
                     work[W_BOUNDARY] += (0.5 * (work[W_SX] + sx) * dl0 + 0.5 * (work[W_SY] + sy) * dl1
-                                         + 0.5 * (work[W_SZ] + sz) * dl2 + mass * ekj_step)
+                                         + 0.5 * (work[W_SZ] + sz) * dl2 + mfac * ekj_step)
                 work[W_SX] = sx
                 work[W_SY] = sy
                 work[W_SZ] = sz
@@ -236,12 +244,21 @@ def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, viri
                         for q in range(6):
                             part_n[c, 2 + q] = 0.0
                     for i in range(n):
-                        part_n[0, 2] += v[i, 0] * v[i, 0]
-                        part_n[0, 3] += v[i, 0] * v[i, 1]
-                        part_n[0, 4] += v[i, 0] * v[i, 2]
-                        part_n[0, 5] += v[i, 1] * v[i, 1]
-                        part_n[0, 6] += v[i, 1] * v[i, 2]
-                        part_n[0, 7] += v[i, 2] * v[i, 2]
+                        if POLY:
+                            mi = mass[i]
+                            part_n[0, 2] += mi * v[i, 0] * v[i, 0]
+                            part_n[0, 3] += mi * v[i, 0] * v[i, 1]
+                            part_n[0, 4] += mi * v[i, 0] * v[i, 2]
+                            part_n[0, 5] += mi * v[i, 1] * v[i, 1]
+                            part_n[0, 6] += mi * v[i, 1] * v[i, 2]
+                            part_n[0, 7] += mi * v[i, 2] * v[i, 2]
+                        else:
+                            part_n[0, 2] += v[i, 0] * v[i, 0]
+                            part_n[0, 3] += v[i, 0] * v[i, 1]
+                            part_n[0, 4] += v[i, 0] * v[i, 2]
+                            part_n[0, 5] += v[i, 1] * v[i, 1]
+                            part_n[0, 6] += v[i, 1] * v[i, 2]
+                            part_n[0, 7] += v[i, 2] * v[i, 2]
                 k00 = 0.0
                 k01 = 0.0
                 k02 = 0.0
@@ -255,15 +272,15 @@ def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, viri
                     k11 += part_n[c, 5]
                     k12 += part_n[c, 6]
                     k22 += part_n[c, 7]
-                accum[A_KIN_LAST + 0] = mass * k00
-                accum[A_KIN_LAST + 1] = mass * k01
-                accum[A_KIN_LAST + 2] = mass * k02
-                accum[A_KIN_LAST + 3] = mass * k01
-                accum[A_KIN_LAST + 4] = mass * k11
-                accum[A_KIN_LAST + 5] = mass * k12
-                accum[A_KIN_LAST + 6] = mass * k02
-                accum[A_KIN_LAST + 7] = mass * k12
-                accum[A_KIN_LAST + 8] = mass * k22
+                accum[A_KIN_LAST + 0] = mfac * k00
+                accum[A_KIN_LAST + 1] = mfac * k01
+                accum[A_KIN_LAST + 2] = mfac * k02
+                accum[A_KIN_LAST + 3] = mfac * k01
+                accum[A_KIN_LAST + 4] = mfac * k11
+                accum[A_KIN_LAST + 5] = mfac * k12
+                accum[A_KIN_LAST + 6] = mfac * k02
+                accum[A_KIN_LAST + 7] = mfac * k12
+                accum[A_KIN_LAST + 8] = mfac * k22
                 if not first:
                     for q in range(9):
                         accum[A_VIR + q] += accum[A_VIR_LAST + q] * inv_vol
@@ -279,6 +296,6 @@ def build_advance(pair, first_half, second_half, advance_box, wrap, n_diss, viri
 
     _BUILDS[0] += 1
     advance.__name__ = advance.__qualname__ = (f"advance_{_BUILDS[0]}_{'v' if VIRIAL else ''}{'l' if LEDGER else ''}"
-                                               f"{'r' if NRED else ''}{'p' if PAR else 's'}")
+                                               f"{'r' if NRED else ''}{'p' if PAR else 's'}{'d' if POLY else ''}")
     # the on-disk cache keys the step on the code it reaches (kernel_cache.py), not on this unique name
     return cached(njit(parallel=PAR)(advance), "advance"), make_rebuild(PAR)

@@ -16,11 +16,12 @@ from .layout import CHUNK  # the step's chunks, so the same sums
 
 
 @functools.cache
-def build_energy_pass(energy, n_stored, parallel=True):
+def build_energy_pass(energy, n_stored, parallel=True, poly=False):
     NS = max(int(n_stored), 1)
+    POLY = bool(poly)
 
     @njit(parallel=bool(parallel))
-    def stored(p, x, box, pi, pj, touching, hist):
+    def stored(p, x, box, pi, pj, touching, hist, rad):
         npair = pi.shape[0]
         nch = (npair + CHUNK - 1) // CHUNK
         part = np.zeros((max(nch, 1), NS))
@@ -32,7 +33,10 @@ def build_energy_pass(energy, n_stored, parallel=True):
                     dx, m0 = minimum_image(x[i, 0] - x[j, 0], box[0], box[3])
                     dy, m1 = minimum_image(x[i, 1] - x[j, 1], box[1], box[4])
                     dz, m2 = minimum_image(x[i, 2] - x[j, 2], box[2], box[5])
-                    energy(p, k, hist, dx, dy, dz, part[c])
+                    if POLY:
+                        energy(p, k, hist, dx, dy, dz, part[c], rad[i], rad[j])
+                    else:
+                        energy(p, k, hist, dx, dy, dz, part[c])
         out = np.zeros(NS)
         for c in range(nch):
             for q in range(NS):

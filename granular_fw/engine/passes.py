@@ -14,15 +14,16 @@ from .layout import CHUNK
 from .neighbor import minimum_image
 
 
-def _particle_chunk(GATHER, SECOND, FIRST, VIRIAL, first_half, second_half, wrap):
+def _particle_chunk(GATHER, SECOND, FIRST, VIRIAL, first_half, second_half, wrap, POLY=False):
     """One chunk of particles: gather the pair rows into f, tau (GATHER), the second half kick of
     this step with its kinetic tensor partials (SECOND), the first half (kick, drift, rotation vector,
     wrap) of the next step with its partials (FIRST). Fusing them makes one pass over the particles
     and one parallel region instead of three; each particle sees the same operations in the same
-    order as in separate passes, so the result is bitwise the same."""
+    order as in separate passes, so the result is bitwise the same. ``POLY``: ``inv_m``, ``inv_I`` and
+    ``mass`` are per-particle arrays, and the kinetic sums (tensor, wrapping) carry each mass."""
 
     def particle_chunk(c, x, v, w, f, tau, rot, disp, inv_m, inv_I, dt, box, inc_start, inc, touching,
-                       fc, ti, tj, part_n):
+                       fc, ti, tj, part_n, mass=1.0):
         n = x.shape[0]
         dk = 0.0
         dmax = 0.0
@@ -33,6 +34,14 @@ def _particle_chunk(GATHER, SECOND, FIRST, VIRIAL, first_half, second_half, wrap
         q12 = 0.0
         q22 = 0.0
         for i in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
+            if POLY:
+                im = inv_m[i]
+                iI = inv_I[i]
+                mi = mass[i]
+            else:
+                im = inv_m
+                iI = inv_I
+                mi = 1.0
             if GATHER:
                 fx = 0.0
                 fy = 0.0
@@ -65,17 +74,28 @@ def _particle_chunk(GATHER, SECOND, FIRST, VIRIAL, first_half, second_half, wrap
                 tau[i, 1] = ty
                 tau[i, 2] = tz
             if SECOND:
-                second_half(i, v, w, f, tau, inv_m, inv_I, dt)
+                second_half(i, v, w, f, tau, im, iI, dt)
                 if VIRIAL:
-                    q00 += v[i, 0] * v[i, 0]
-                    q01 += v[i, 0] * v[i, 1]
-                    q02 += v[i, 0] * v[i, 2]
-                    q11 += v[i, 1] * v[i, 1]
-                    q12 += v[i, 1] * v[i, 2]
-                    q22 += v[i, 2] * v[i, 2]
+                    if POLY:
+                        q00 += mi * v[i, 0] * v[i, 0]
+                        q01 += mi * v[i, 0] * v[i, 1]
+                        q02 += mi * v[i, 0] * v[i, 2]
+                        q11 += mi * v[i, 1] * v[i, 1]
+                        q12 += mi * v[i, 1] * v[i, 2]
+                        q22 += mi * v[i, 2] * v[i, 2]
+                    else:
+                        q00 += v[i, 0] * v[i, 0]
+                        q01 += v[i, 0] * v[i, 1]
+                        q02 += v[i, 0] * v[i, 2]
+                        q11 += v[i, 1] * v[i, 1]
+                        q12 += v[i, 1] * v[i, 2]
+                        q22 += v[i, 2] * v[i, 2]
             if FIRST:
-                first_half(i, x, v, w, f, tau, rot, disp, inv_m, inv_I, dt)
-                dk += wrap(i, x, v, box)
+                first_half(i, x, v, w, f, tau, rot, disp, im, iI, dt)
+                if POLY:
+                    dk += mi * wrap(i, x, v, box)
+                else:
+                    dk += wrap(i, x, v, box)
                 d2 = disp[i, 0] ** 2 + disp[i, 1] ** 2 + disp[i, 2] ** 2
                 if d2 > dmax:
                     dmax = d2
@@ -93,14 +113,14 @@ def _particle_chunk(GATHER, SECOND, FIRST, VIRIAL, first_half, second_half, wrap
     return njit(particle_chunk)
 
 
-def _pair_chunk(pair, VIRIAL, LEDGER, USES_VEL, ND, reduce=None, NRED=0):
+def _pair_chunk(pair, VIRIAL, LEDGER, USES_VEL, ND, reduce=None, NRED=0, POLY=False):
     """One chunk of the pair list: the pair kernel, the virial and the boundary-work partials, and the
     observers' declared reducers (``reduce``: their chained kernels, ``NRED`` sums from column
     ``RED_COLUMN`` of ``part_v``; none compiled when none is declared)."""
     register_rows = _register_rows(ND)
     RED = reduce is not None and NRED > 0
 
-    def pair_chunk(c, first, p, x, v, rot, box, pi, pj, touching, hist, fc, ti, tj, dt, part_d, part_v):
+    def pair_chunk(c, first, p, x, v, rot, box, pi, pj, touching, hist, fc, ti, tj, dt, part_d, part_v, rad):
         npair = pi.shape[0]
         diss = register_rows()
         # the chunk's virial and boundary-work sums in registers (the same additions in the same order
@@ -134,9 +154,14 @@ def _pair_chunk(pair, VIRIAL, LEDGER, USES_VEL, ND, reduce=None, NRED=0):
                 dvx = 0.0
                 dvy = 0.0
                 dvz = 0.0
-            t = pair(p, k, touching[k], hist, dx, dy, dz, dvx, dvy, dvz,
-                     rot[i, 0], rot[i, 1], rot[i, 2], rot[j, 0], rot[j, 1], rot[j, 2],
-                     dt, fc, ti, tj, diss, 0)
+            if POLY:  # the pair's radii (polydisperse kernel, contact/pairs.py)
+                t = pair(p, k, touching[k], hist, dx, dy, dz, dvx, dvy, dvz,
+                         rot[i, 0], rot[i, 1], rot[i, 2], rot[j, 0], rot[j, 1], rot[j, 2],
+                         dt, fc, ti, tj, diss, 0, rad[i], rad[j])
+            else:
+                t = pair(p, k, touching[k], hist, dx, dy, dz, dvx, dvy, dvz,
+                         rot[i, 0], rot[i, 1], rot[i, 2], rot[j, 0], rot[j, 1], rot[j, 2],
+                         dt, fc, ti, tj, diss, 0)
             touching[k] = t
             if t != 0:
                 if VIRIAL:
@@ -183,7 +208,8 @@ RED_COLUMN = 12  # part_v: 9 virial sums, 3 boundary-work sums, then the declare
 
 
 @functools.cache
-def build_passes(pair, first_half, second_half, wrap, n_diss, virial, ledger, uses_velocity, reducers=()):
+def build_passes(pair, first_half, second_half, wrap, n_diss, virial, ledger, uses_velocity, reducers=(),
+                 poly=False):
     """The compiled bodies of the step's loops, one chunk per call (``advance`` runs them in its
     parallel regions; the benchmarks time them alone).
 
@@ -191,7 +217,8 @@ def build_passes(pair, first_half, second_half, wrap, n_diss, virial, ledger, us
     the particle passes ``(c, x, v, w, f, tau, rot, disp, inv_m, inv_I, dt, box, inc_start, inc, touching,
     fc, ti, tj, part_n)``: first half alone (a call's first step), gather alone (initial forces), gather
     + second half (a call's last step), gather + second half + the next step's first half (the rest).
-    ``reducers``: the ContactReducer classes the observers declare (observe/reducers.py)."""
+    ``reducers``: the ContactReducer classes the observers declare (observe/reducers.py). ``poly``: the
+    polydisperse passes (per-particle radii ``rad`` to the pair kernel, per-particle masses)."""
     from ..observe.reducers import chain
 
     VIRIAL = bool(virial)
@@ -201,11 +228,12 @@ def build_passes(pair, first_half, second_half, wrap, n_diss, virial, ledger, us
     first_half = inlined(first_half)
     second_half = inlined(second_half)
     wrap = inlined(wrap)
+    P = bool(poly)
     return Passes(
         _pair_chunk(pair, VIRIAL, LEDGER, bool(uses_velocity), ND, chain(tuple(reducers), RED_COLUMN),
-                    sum(r.size for r in reducers)),
-        _particle_chunk(False, False, True, VIRIAL, first_half, second_half, wrap),
-        _particle_chunk(True, False, False, VIRIAL, first_half, second_half, wrap),
-        _particle_chunk(True, True, False, VIRIAL, first_half, second_half, wrap),
-        _particle_chunk(True, True, True, VIRIAL, first_half, second_half, wrap),
+                    sum(r.size for r in reducers), P),
+        _particle_chunk(False, False, True, VIRIAL, first_half, second_half, wrap, P),
+        _particle_chunk(True, False, False, VIRIAL, first_half, second_half, wrap, P),
+        _particle_chunk(True, True, False, VIRIAL, first_half, second_half, wrap, P),
+        _particle_chunk(True, True, True, VIRIAL, first_half, second_half, wrap, P),
     )

@@ -30,6 +30,8 @@ class Eq5Damping(DampingPart):
     fields = {"damping_coefficient": parameter(0.01)}
     damping_force = staticmethod(damping_force)
     damping_dissipation = staticmethod(eq5_dissipation)
+    # c = k_n 2 mu / t_c with t_c = sqrt(mu delta_c / F_c) (model_spec's Eq. 6 identity): mu^(1/2) R^(1/3)
+    pair_scaling = {"damping": (1 / 3, 1 / 2)}
 
     @classmethod
     def param_values(cls, model):
@@ -58,6 +60,8 @@ class ViscousDamping(DampingPart):
     fields = {"damping_ratio": parameter(0.05)}
     damping_force = staticmethod(damping_force)
     damping_dissipation = staticmethod(viscous_dissipation)
+    # c = 2 zeta sqrt(mu k_eq), k_eq ~ F_c / delta0 ~ R^(2/3) (JKR and DMT alike)
+    pair_scaling = {"damping": (1 / 3, 1 / 2)}
 
     @classmethod
     def param_values(cls, model):

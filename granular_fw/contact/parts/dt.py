@@ -65,6 +65,52 @@ def sliding_excess_energy(p, excess):
     return 0.5 * p.k_s * excess * excess
 
 
+# unequal spheres (polydisperse scenes): the contact points sit at r_i n_i and r_j n_j (Dominik & Tielens
+# 1995, 1997; W07 section 2.2 with r0 -> each sphere's own radius); with r_i = r_j = r0 these are the
+# kernels above (the monodisperse build keeps those, bitwise)
+@njit
+def sliding_displacement_pair(p, ni, nj, n, ri, rj):
+    """zeta = w - (w.n_c) n_c with w = r_i n_i - r_j n_j; returns (zeta, w.n_c)."""
+    w = sub(scale(ri, ni), scale(rj, nj))
+    wn = dot(w, n)
+    return axpy(-wn, n, w), wn
+
+
+@njit
+def sliding_yield_pair(p, ni, nj, n, ri, rj):
+    """W07's correction for unequal spheres: dn_i = -dn_j = -Delta/(r_i + r_j) (the same alpha factors),
+    which takes the slip Delta off zeta and leaves xi = R (n_i + n_j) unchanged, as W07's equal-sphere
+    correction (Delta/(2 r0) each) does. Moving each contact point by Delta/2 instead (r_i dn_i = -Delta/2)
+    would change xi by R Delta (1/r_j - 1/r_i)/2: the sliding slip would load the rolling spring."""
+    zeta, wn = sliding_displacement_pair(p, ni, nj, n, ri, rj)
+    z2 = dot(zeta, zeta)
+    if z2 > p.xi_s * p.xi_s:
+        zn = math.sqrt(z2)
+        s = 1.0 - p.xi_s / zn
+        delta = scale(s, zeta)
+        dh = scale(1.0 / (s * zn), delta)
+        ai = 1.0 / (1.0 - dot(ni, dh) ** 2)
+        aj = 1.0 / (1.0 - dot(nj, dh) ** 2)
+        rs = ri + rj
+        return normalize(axpy(-ai / rs, delta, ni)), normalize(axpy(aj / rs, delta, nj)), zn - p.xi_s
+    return ni, nj, 0.0
+
+
+@njit
+def sliding_energy_pair(p, ni, nj, n, ri, rj):
+    zeta, wn = sliding_displacement_pair(p, ni, nj, n, ri, rj)
+    return 0.5 * p.k_s * dot(zeta, zeta)
+
+
+@njit
+def sliding_force_pair(p, ni, nj, n, d, ri, rj):
+    """Exact gradients of U_s = k_s |zeta|^2/2 for unequal spheres: F_s,i = -k_s Lambda zeta with
+    Lambda = -(w.n_c)/d; T_s,i = -k_s r_i n_i x zeta, T_s,j = +k_s r_j n_j x zeta."""
+    zeta, wn = sliding_displacement_pair(p, ni, nj, n, ri, rj)
+    f = scale(p.k_s * wn / d, zeta)
+    return f, scale(-p.k_s * ri, cross(ni, zeta)), scale(p.k_s * rj, cross(nj, zeta))
+
+
 class DTSliding(TangentialPart):
     """Sliding spring k_s = 8 G* a0 on the pointers, yield at |zeta| = xi_s,crit = (2 - nu) a0 / (16 pi)."""
 
@@ -78,6 +124,11 @@ class DTSliding(TangentialPart):
     sliding_energy = staticmethod(sliding_energy)
     sliding_force = staticmethod(sliding_force)
     sliding_excess_energy = staticmethod(sliding_excess_energy)
+    pair_scaling = {"k_s": (2 / 3, 0), "xi_s": (2 / 3, 0)}  # k_s = 8 G* a0, xi_s ~ a0 ~ R^(2/3)
+    pair_roles = {"yield": "sliding_yield_pair", "energy": "sliding_energy_pair", "force": "sliding_force_pair"}
+    sliding_yield_pair = staticmethod(sliding_yield_pair)
+    sliding_energy_pair = staticmethod(sliding_energy_pair)
+    sliding_force_pair = staticmethod(sliding_force_pair)
 
     @classmethod
     def param_values(cls, model):
@@ -127,6 +178,24 @@ def rolling_excess_energy(p, excess):
     return 0.5 * p.k_r * excess * excess
 
 
+@njit
+def rolling_yield_pair(p, ni, nj, ri, rj):
+    """W07's rolling correction for unequal spheres: n_k <- normalize(n_k - alpha_k Delta / r_k), which takes
+    Delta off xi = R (n_i + n_j) (R (1/r_i + 1/r_j) = 1) and leaves the sliding displacement
+    r_i n_i - r_j n_j unchanged, as the equal-sphere correction (Delta/r0 each) does."""
+    xi = scale(p.reduced_radius, add(ni, nj))
+    x2 = dot(xi, xi)
+    if x2 > p.xi_r * p.xi_r:
+        xn = math.sqrt(x2)
+        s = 1.0 - p.xi_r / xn
+        delta = scale(s, xi)
+        dh = scale(1.0 / (s * xn), delta)
+        ai = 1.0 / (1.0 - dot(ni, dh) ** 2)
+        aj = 1.0 / (1.0 - dot(nj, dh) ** 2)
+        return normalize(axpy(-ai / ri, delta, ni)), normalize(axpy(-aj / rj, delta, nj)), xn - p.xi_r
+    return ni, nj, 0.0
+
+
 class DTRolling(RollingPart):
     """Rolling spring k_r = 4 F_c / R on the pointers, yield at |xi| = xi_crit (the material's)."""
 
@@ -138,6 +207,10 @@ class DTRolling(RollingPart):
     rolling_energy = staticmethod(rolling_energy)
     rolling_torque = staticmethod(rolling_torque)
     rolling_excess_energy = staticmethod(rolling_excess_energy)
+    # k_r = 4 F_c / R does not depend on R; energy and torque read R alone, the yield each sphere's radius
+    pair_scaling = {"k_r": (0, 0), "xi_r": (0, 0), "reduced_radius": (1, 0)}
+    pair_roles = {"yield": "rolling_yield_pair"}
+    rolling_yield_pair = staticmethod(rolling_yield_pair)
 
     @classmethod
     def param_values(cls, model):
@@ -199,6 +272,7 @@ class DTTwisting(TwistingPart):
     twisting_energy = staticmethod(twisting_energy)
     twisting_torque = staticmethod(twisting_torque)
     twisting_dissipation = staticmethod(twisting_dissipation)
+    pair_scaling = {"k_t": (2, 0), "phi_t": (0, 0)}  # k_t = (16/3) G_t a0^3 ~ R^2
 
     @classmethod
     def param_values(cls, model):

@@ -91,6 +91,9 @@ class JKRNormal(NormalPart):
     normal_energy = staticmethod(normal_energy)
     jkr_detaches = staticmethod(jkr_detaches)
     jkr_friction_load = staticmethod(jkr_friction_load)
+    # a0 ~ R^(2/3): delta0, delta_c ~ R^(1/3), F_c = 3 pi gamma R, U_N's scale F_c delta_c ~ R^(4/3)
+    pair_scaling = {"delta0": (1 / 3, 0), "inv_delta0": (-1 / 3, 0), "delta_c": (1 / 3, 0), "f_c": (1, 0),
+                    "u_scale": (4 / 3, 0)}
 
     @classmethod
     def param_values(cls, model):
