@@ -176,6 +176,8 @@ def test_results_entries_keys_and_ratios():
     assert res["mean_radii_m"]["contact_reduced_x2"] == 1.07e-7
     for k in poly.MEAN_RADIUS_KEYS:
         assert res["ratio_coarse_to_eq33_by_mean_radius"][k] == pytest.approx(5000.0 / res["eq33_by_mean_radius_Pa"][k])
+        assert res[f"ratio_coarse_to_eq33_{k}"] == res["ratio_coarse_to_eq33_by_mean_radius"][k]  # the table's scalars
+        assert res[f"mean_radius_{k}_m"] == res["mean_radii_m"][k]
     assert res["radius_min_m"] == agg.radii.min() and res["scale_radii_m"]["network_radius_m"] > 0
     json.dumps(res)  # the JSON output carries it
     units = poly.nested_result_units(res)

@@ -213,6 +213,10 @@ def results_entries(cfg, sim, stretch, pmax) -> dict:
            "radius_min_m": float(radii.min()), "radius_max_m": float(radii.max()), "dt_s": float(sim.dt),
            "mean_radii_m": by_key, "eq33_by_mean_radius_Pa": eq33, "eq31_by_mean_radius_Pa": e31,
            "ratio_coarse_to_eq33_by_mean_radius": {k: (pmax / v if ok and v else None) for k, v in eq33.items()}}
+    # the same as scalars, for the sweep's table (granular-fw collect keeps scalar results only)
+    for k in MEAN_RADIUS_KEYS:
+        out[f"mean_radius_{k}_m"] = by_key[k]
+        out[f"ratio_coarse_to_eq33_{k}"] = out["ratio_coarse_to_eq33_by_mean_radius"][k]
     s = cfg.scales()
     if s is not None:
         out["scale_radii_m"] = s.describe()
