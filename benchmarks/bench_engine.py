@@ -291,7 +291,7 @@ def make_model(damping=0.01):
 
 
 def make_sim(agg, *, threads, observers=True, effects=None, dt=None, every=OBS_EVERY, order=None,
-             boundary_speed=BOUNDARY_SPEED, model=None, skin=None, seed_contacts=True):
+             boundary_speed=BOUNDARY_SPEED, model=None, skin=None, seed_contacts=True, polydisperse=False):
     """The benchmark scene: MovingPeriodic box (x faces at +-v_b), all effects, ledger + virial.
 
     The relaxed contacts are seeded (``contacts=``): a contact that the engine creates itself in its first
@@ -313,9 +313,15 @@ def make_sim(agg, *, threads, observers=True, effects=None, dt=None, every=OBS_E
             inv[order] = np.arange(order.shape[0])
             pairs = inv[pairs]
     obs = [EnergyLedger(every=every), VirialStress(every=every)] if observers else []
+    radii = None
+    if polydisperse:
+        # the polydisperse kernel on the same geometry: radii r0 (1 + 1e-9 u), so only the cost differs
+        radii = model.radius * (1.0 + 1e-9 * np.random.default_rng(0).random(x.shape[0]))
+        dt = model.default_dt() if dt is None else dt
     return gf.Simulation(x, velocities=v, spins=w, model=model,
                          boundary=gf.MovingPeriodic((L, L, L), boundary_speed=boundary_speed, axis=0),
-                         observers=obs, effects=effects, dt=dt, threads=threads, skin=skin, contacts=pairs)
+                         observers=obs, effects=effects, dt=dt, threads=threads, skin=skin, contacts=pairs,
+                         radii=radii)
 
 
 def contact_set(sim):
@@ -323,8 +329,10 @@ def contact_set(sim):
     return set(map(tuple, c.tolist()))
 
 
-def bench_ours(agg, *, threads, steps, warmup, observers=True, effects=None, order=None, segments=True, skin=None):
-    sim = make_sim(agg, threads=threads, observers=observers, effects=effects, order=order, skin=skin)
+def bench_ours(agg, *, threads, steps, warmup, observers=True, effects=None, order=None, segments=True, skin=None,
+               polydisperse=False):
+    sim = make_sim(agg, threads=threads, observers=observers, effects=effects, order=order, skin=skin,
+                   polydisperse=polydisperse)
     t0 = time.perf_counter()
     sim.run(warmup)
     t_warm = time.perf_counter() - t0
@@ -992,6 +1000,8 @@ def main(argv=None):
                          "at barriers; much faster with 2 threads on a shared machine)")
     ap.add_argument("--out", default=None, help="JSON path (default benchmarks/results/<date>.json)")
     ap.add_argument("--no-json", action="store_true")
+    ap.add_argument("--polydisperse", action="store_true",
+                    help="also time the polydisperse kernel on the same scene (radii r0 (1 + 1e-9 u))")
     args = ap.parse_args(argv)
     if args.quick:
         args.sizes = [1024, 4096]
@@ -1056,6 +1066,17 @@ def main(argv=None):
                       f"{o['rebuilds']} rebuilds, contacts {o['contacts_start']} -> {o['contacts_end']} "
                       f"(+{o['contacts_made']} / -{o['contacts_broken']}), ledger closure {o['ledger_closure']:.1e}",
                       flush=True)
+            if args.polydisperse:
+                r["ours_polydisperse"] = {}
+                for t in args.threads:
+                    reps = [bench_ours(agg, threads=t, steps=args.steps, warmup=args.warmup, polydisperse=True)
+                            for _ in range(args.repeats)]
+                    o = min(reps, key=lambda q: q["ns_per_particle_step"])
+                    o.pop("_final_x", None)
+                    r["ours_polydisperse"][t] = o
+                    print(f"  ours polydisperse N={n:6d} threads={t}: {o['ns_per_particle_step']:7.1f} ns/particle-step "
+                          f"({o['ns_per_particle_step'] / r['ours'][t]['ns_per_particle_step']:.2f}x monodisperse), "
+                          f"ledger closure {o['ledger_closure']:.1e}", flush=True)
             ts = list(finals)
             if len(ts) > 1:
                 r["bitwise_identical_across_threads"] = all(np.array_equal(finals[ts[0]], finals[t]) for t in ts[1:])
