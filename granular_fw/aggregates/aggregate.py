@@ -71,9 +71,9 @@ def _positive_length(inst, attribute, value):
 
 
 def _length_converter(value) -> float:
-    """Accept a float in metres or a string such as '0.1um' (parsed by :func:`io.parse_length`)."""
+    """Accept a float in metres or a string such as '0.1um' (parsed by :func:`lengths.parse_length`)."""
     if isinstance(value, str):
-        from .io import parse_length
+        from .lengths import parse_length
 
         return parse_length(value)
     return float(value)

@@ -84,7 +84,7 @@ def read_radii_file(path, n: Optional[int] = None) -> np.ndarray:
     hold exactly ``n`` radii. Errors name the file and the line.
     """
     from ..preflight import InputError
-    from .io import parse_length
+    from .lengths import parse_length
 
     name = os.fspath(path)
     try:
