@@ -224,10 +224,10 @@ def cached(dispatcher, role: str):
 
 def cache_folder() -> str:
     """The folder numba's locators choose for the engine's kernels (``NUMBA_CACHE_DIR``, else
-    ``__pycache__`` beside the engine's source where writable, else the user-wide cache)."""
-    from . import builder
-
-    return caching.FunctionCache(builder._rebuild_impl)._cache_path
+    ``__pycache__`` beside the engine's source where writable, else the user-wide cache). The locators key
+    the folder on the source file's directory, so this module's own function names the same folder as the
+    step's (``builder._rebuild_impl``) without importing the builder (which imports this module)."""
+    return caching.FunctionCache(cache_folder)._cache_path
 
 
 def cache_entries(folder=None) -> list:
