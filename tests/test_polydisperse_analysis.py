@@ -308,7 +308,7 @@ def test_tensile_config_radius_fields(tmp_path):
     assert TensileConfig.from_toml(toml).radius_sigma == 0.4
 
 
-def test_scene_passes_radii_and_refuses_until_the_kernel_exists(tmp_path):
+def test_scene_passes_radii(tmp_path):
     from granular_fw.protocol import scene
     from granular_fw.protocol.config import TensileConfig
 
@@ -317,8 +317,9 @@ def test_scene_passes_radii_and_refuses_until_the_kernel_exists(tmp_path):
     np.testing.assert_array_equal(agg.radii, generate_bcca(64, cfg.radius, seed=3, radius_sigma=0.4).radii)
     # the start cube: no periodic image within r_i + r_j + extra of another monomer, at the found edge
     assert edge > np.ptp(x, axis=0).max()
-    with pytest.raises(ValueError, match="polydisperse contact kernel not available yet"):
-        scene.build_simulation(cfg, [])
+    sim = scene.build_simulation(cfg, [])  # each monomer's radius, and the smallest pair's dt
+    assert sim.polydisperse and np.array_equal(sim.radii, agg.radii) and sim.dt == cfg.time_step()
+    assert sim.filling_factor() == pytest.approx(4 / 3 * np.pi * np.sum(agg.radii**3) / edge**3, rel=1e-12)
     # a radii file of equal radii is a monodisperse scene: the same start cube as no file
     f = tmp_path / "r.txt"
     f.write_text(f"{cfg.radius!r}\n" * 64)

@@ -4,7 +4,6 @@ its T19 Eq. 33 and Eq. 31 in the results, the printout and ``granular-fw materia
 
 from __future__ import annotations
 
-import inspect
 import json
 import math
 import types
@@ -248,13 +247,6 @@ def test_config_refuses_an_invalid_smallest_pair():
 
 
 # ------------------------------------------------------------------------------------------ end to end
-def _kernel_ready() -> bool:
-    from granular_fw.protocol import scene
-
-    return "radii" in inspect.signature(gf.Simulation).parameters and not hasattr(scene, "refuse_polydisperse_kernel")
-
-
-@pytest.mark.skipif(not _kernel_ready(), reason="the polydisperse contact kernel has not landed")
 def test_tensile_end_to_end_reports_every_mean_radius(tmp_path, capsys):
     from granular_fw.cli import main
 

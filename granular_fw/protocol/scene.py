@@ -127,18 +127,6 @@ def start_cube(cfg, model=None):
     return agg, x, edge
 
 
-def refuse_polydisperse_kernel(agg) -> None:
-    """Refuse a scene of unequal monomers until the contact kernel takes per-pair radii (issue 26: the lead
-    removes this function and its one call in :func:`build_simulation` when the per-pair path exists)."""
-    if agg.polydisperse:
-        from ..preflight import InputError
-
-        raise InputError(
-            f"radius_sigma / radii_file: polydisperse contact kernel not available yet (the aggregate's radii span "
-            f"{agg.radii.min():.3g} ... {agg.radii.max():.3g} m; the contact laws still use one radius r0). "
-            "Generate and analyse such aggregates with 'granular-fw bcca --radius-sigma' / '--radii-file'.")
-
-
 def build_simulation(cfg, observers):
     """The BCCA of ``cfg`` (n, radius, seed, material, radius_sigma or radii_file), centred in a compressing
     periodic cube."""
@@ -149,7 +137,6 @@ def build_simulation(cfg, observers):
     agg, x, edge = start_cube(cfg, model)
     kw = {}
     if agg.polydisperse:  # each monomer's radius; dt of the smallest pair (protocol/polydisperse.py)
-        refuse_polydisperse_kernel(agg)
         kw = {"radii": np.array(agg.radii), "dt": cfg.time_step()}
     boundary = CompressingPeriodic((edge, edge, edge))
     return Simulation(x, model=model, boundary=boundary, contacts=agg.contacts, observers=observers,
