@@ -349,6 +349,15 @@ def test_parameter_corners(r0, g, E):
     model = corner_model(r0, g, E)
     c = model.constants
     assert model.default_dt() / model.max_stable_dt() == pytest.approx(0.2228, rel=1e-3)
+    if c.delta0 < c.reduced_radius and c.xi_roll_crit >= c.a0:
+        # r0 = 10 nm, gamma = 1e-3, E = 1e11: a0 = 2.4 A, below ice's xi_crit = 8 A, refused (issue 29:
+        # xi_crit < a0); the corner runs with xi_crit = a0 / 2 (xi only sets the rolling yield)
+        with pytest.raises(ValueError, match=r"xi_crit \(--xi-crit\) = .* is outside its range"):
+            checks.check_model_validity(model)
+        model = gf.JKRDominikTielens(material=gf.material("ice", radius=r0, surface_energy=g, youngs_modulus=E,
+                                                          critical_rolling_displacement=0.5 * c.a0),
+                                     damping_coefficient=0.01)
+        c = model.constants
     if c.delta0 >= c.reduced_radius:
         with pytest.raises(ValueError, match=r"equilibrium overlap delta0 = .* R .*JKR does not apply"):
             checks.check_model_validity(model)

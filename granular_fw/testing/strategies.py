@@ -168,7 +168,8 @@ def extreme_materials(draw, base="ice", radius=(1e-8, 1e-3), surface_energy=(1e-
     """A :class:`~granular_fw.materials.Material` from preset ``base`` with r0, gamma and E drawn
     log-uniformly over the given ranges (issue 12: r0 10 nm..1 mm, gamma 1e-3..1 J/m^2, E 1e8..1e11 Pa).
     ``valid_only`` rejects draws whose JKR equilibrium overlap delta0 exceeds ``strain_limit`` R
-    (``granular_fw.checks.check_model_validity`` warns there; about 5 % of the default cube)."""
+    (``granular_fw.checks.check_model_validity`` warns there; about 5 % of the default cube) and those whose
+    contact radius a0 is below the base's xi_crit (refused there: the smallest r0, gamma and stiffest E)."""
     from hypothesis import assume
 
     from ..materials import derived, material
@@ -178,6 +179,7 @@ def extreme_materials(draw, base="ice", radius=(1e-8, 1e-3), surface_energy=(1e-
     if valid_only:
         c = derived(m)
         assume(c.delta0 <= strain_limit * c.reduced_radius)
+        assume(c.xi_roll_crit < c.a0)  # xi_crit below the contact radius (checks.xi_crit_range, issue 29)
     return m
 
 
