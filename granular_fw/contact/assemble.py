@@ -20,7 +20,7 @@ import math
 from numba import njit
 
 from ._vec import add, axpy, rotate, scale, sub
-from .compose import OVERLAP_FIELD, POINTER_FIELDS
+from .columns import OVERLAP_FIELD, POINTER_FIELDS
 from .pairs import build_pair_params
 
 ZERO3 = (0.0, 0.0, 0.0)

@@ -33,11 +33,9 @@ from numba import njit
 from ..materials import Material, derived, material as _preset
 from . import scales
 from .base import ContactModel, missing_scale
+from .columns import OVERLAP_FIELD, POINTER_FIELDS  # here before issue 28 (compose.POINTER_FIELDS still works)
 
 SLOTS = ("normal", "damping", "tangential", "rolling", "twisting")
-#: the composer's shared body-fixed contact pointers (W07): present when a pointer part is declared
-POINTER_FIELDS = ("pointer_i_x", "pointer_i_y", "pointer_i_z", "pointer_j_x", "pointer_j_y", "pointer_j_z")
-OVERLAP_FIELD = "previous_overlap"
 
 
 # ---------------------------------------------------------------- parameters
