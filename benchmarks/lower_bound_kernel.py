@@ -4,7 +4,7 @@
     PYTHONPATH=. .venv/bin/python benchmarks/lower_bound_kernel.py --sizes 1024 16384 --threads 1 2
 
 What the kernel does per step, compiled with prange, on the touching contacts of the benchmark scene
-(``bench_engine.py``: relaxed tree aggregate at phi = 0.1, ice, all five effects, thermal velocities and
+(``scenes.py``, as ``bench_engine.py``: relaxed tree aggregate at phi = 0.1, ice, all five effects, thermal velocities and
 spins, but no contacts pulled apart, so that none breaks):
 
 * velocity Verlet first half per particle (kick, drift, rotation vector w dt);
@@ -188,7 +188,7 @@ class LowerBound:
 
 def compare(n, *, threads=1, steps=1000, block=100, warmup=20, log=print):
     """ns per contact-step and per particle-step of the lower bound and of the engine (benchmark scene)."""
-    import bench_engine as b
+    import scenes as b  # the benchmark scene (not bench_engine, which imports this module)
 
     numba.set_num_threads(threads)
     clock = time.process_time if threads == 1 else time.perf_counter
