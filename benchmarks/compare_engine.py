@@ -1,6 +1,6 @@
 """Bitwise comparison of two checkouts' trajectories on the benchmark scenes, one process per run.
 
-    cd /work/main
+    # from the repository root
     git worktree add /tmp/gf_base HEAD          # the reference, before the edits
     .venv/bin/python benchmarks/compare_engine.py --base /tmp/gf_base --new . --sizes 1024 4096 --threads 1 2
 

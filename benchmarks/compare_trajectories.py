@@ -1,6 +1,6 @@
 """Bitwise trajectory comparison: a previous checkout (a git worktree) against this one.
 
-    git -C /work/main worktree add /tmp/gf_old HEAD           # the previous code, untouched
+    git worktree add /tmp/gf_old HEAD                         # from the repository root: the previous code
     python benchmarks/compare_trajectories.py --old /tmp/gf_old [--steps 2000] [--only jkr_bcca dmt_pair]
     python benchmarks/compare_trajectories.py --old /tmp/gf_old --bench --n 1024   # + CPU time per step
 
