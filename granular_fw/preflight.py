@@ -9,20 +9,20 @@ seconds instead of failing with a traceback at the end of a long run.
 * :func:`load_toml` -- a TOML file, with the file name, line and column of a syntax error;
 * :func:`check_h5_file` -- an HDF5 input (state, checkpoint, H5MD output) exists, is HDF5, is not
   truncated, has the layout of its kind and, where it carries one, matches its checksum;
-* :func:`dataset_checksum`, :func:`write_checksum`, :func:`verify_checksum`, :func:`file_checksum` --
-  SHA-256 over a file's datasets (name, dtype, shape and bytes, in sorted order), stored as the root
-  attribute ``sha256`` of a state or checkpoint and checked when it is read back.
+* :func:`check_distinct_paths`, :func:`check_overwrite` -- no output is another output or an input; an
+  existing result is kept unless ``--overwrite`` (issue 29);
+* :func:`dataset_checksum`, :func:`write_checksum`, :func:`verify_checksum`, :func:`file_checksum` (from
+  ``granular_fw.checksum``) -- SHA-256 over a file's datasets and attributes, stored as the root attribute
+  ``sha256`` of a state, checkpoint or run H5MD file and checked when it is read back.
 """
 
 from __future__ import annotations
 
-import hashlib
 import os
 import re
 import tempfile
 from pathlib import Path
 
-import numpy as np
 
 __all__ = [
     "InputError",
@@ -42,8 +42,9 @@ __all__ = [
     "H5_KINDS",
 ]
 
-#: root attribute that holds the SHA-256 of a file's datasets (see :func:`write_checksum`)
-CHECKSUM_ATTR = "sha256"
+# the checksums live in granular_fw/checksum.py; re-exported here, where the readers look for them
+from .checksum import (CHECKSUM_ATTR, SCOPE_ATTR, _datasets, _plain, attribute_checksum,  # noqa: E402,F401
+                       content_checksum, dataset_checksum, file_checksum, verify_checksum, write_checksum)
 
 
 class InputError(ValueError):
@@ -235,14 +236,6 @@ H5_KINDS = {
 }
 
 
-def _datasets(group) -> list:
-    import h5py
-
-    names = []
-    group.visititems(lambda n, o: names.append(n) if isinstance(o, h5py.Dataset) else None)
-    return sorted(names)
-
-
 def check_h5_file(path, what: str, kind: str | None = None, read_all: bool = True, checksum: bool = True) -> dict:
     """Check an HDF5 input and return its metadata.
 
@@ -303,117 +296,3 @@ def check_h5_file(path, what: str, kind: str | None = None, read_all: bool = Tru
         raise InputError(f"{label} cannot be read as HDF5 ({msg})") from None
     return {"path": p, "size": size, "attrs": attrs, "datasets": meta,
             "checksum": None if stored is None else _plain(stored)}
-
-
-def _plain(v):
-    if isinstance(v, bytes):
-        return v.decode(errors="replace")
-    if isinstance(v, np.generic):
-        return v.item()
-    return v
-
-
-# --------------------------------------------------------------------------------------------------- checksums
-def dataset_checksum(h5file, names=None) -> str:
-    """SHA-256 (hex) over datasets of an open h5py File/Group: for each name in sorted order, the name,
-    dtype, shape and C-order bytes. ``names`` default: every dataset below ``h5file`` (recursive)."""
-    names = _datasets(h5file) if names is None else sorted(names)
-    h = hashlib.sha256()
-    for name in names:
-        if name not in h5file:
-            raise KeyError(f"dataset {name!r} is not in the file")
-        ds = h5file[name]
-        data = ds[()]
-        arr = np.asarray(data)
-        h.update(name.encode() + b"\0")
-        h.update(arr.dtype.str.encode() + b"\0" + repr(tuple(arr.shape)).encode() + b"\0")
-        if arr.dtype.kind == "O":
-            h.update(repr(arr.tolist()).encode())
-        else:
-            h.update(np.ascontiguousarray(arr).tobytes())
-    return h.hexdigest()
-
-
-#: root attribute naming what the checksum covers; "datasets+attributes" since issue 29 (before: datasets)
-SCOPE_ATTR = CHECKSUM_ATTR + "_scope"
-_OWN_ATTRS = (CHECKSUM_ATTR, CHECKSUM_ATTR + "_datasets", SCOPE_ATTR)
-
-
-def _attr_bytes(value) -> bytes:
-    if isinstance(value, bytes):
-        return b"b" + value
-    if isinstance(value, str):
-        return b"s" + value.encode()
-    arr = np.asarray(value)
-    if arr.dtype.kind in "OUS":
-        return b"o" + repr(arr.tolist()).encode()
-    return arr.dtype.str.encode() + repr(arr.shape).encode() + np.ascontiguousarray(arr).tobytes()
-
-
-def attribute_checksum(h5file) -> str:
-    """SHA-256 (hex) over every attribute of an open file (root, groups and datasets: object name, attribute
-    name, value; sorted), leaving out the checksum's own attributes. An edited root attribute of a
-    checkpoint (its time, dt, model) or of its ``extra`` group (stage, digest) changes it."""
-    import h5py
-
-    objs = [("", h5file)]
-    h5file.visititems(lambda n, o: objs.append((n, o)) if isinstance(o, (h5py.Group, h5py.Dataset)) else None)
-    h = hashlib.sha256()
-    for name, obj in sorted(objs, key=lambda t: t[0]):
-        for key in sorted(obj.attrs):
-            if name == "" and key in _OWN_ATTRS:
-                continue
-            h.update(name.encode() + b"\0" + key.encode() + b"\0" + _attr_bytes(obj.attrs[key]) + b"\0")
-    return h.hexdigest()
-
-
-def content_checksum(h5file, names=None) -> str:
-    """SHA-256 (hex) of :func:`dataset_checksum` and :func:`attribute_checksum` together: what
-    :func:`write_checksum` stores."""
-    return hashlib.sha256((dataset_checksum(h5file, names) + attribute_checksum(h5file)).encode()).hexdigest()
-
-
-def write_checksum(h5file, names=None) -> str:
-    """Store :func:`content_checksum` (datasets and attributes) in the root attribute ``sha256`` of an open,
-    writable file (call it after the last dataset and attribute are written, before closing); returns the
-    digest. ``sha256_scope`` records what it covers, so files of either scope verify."""
-    digest = content_checksum(h5file, names)
-    h5file.attrs[CHECKSUM_ATTR] = digest
-    h5file.attrs[SCOPE_ATTR] = "datasets+attributes"
-    if names is not None:
-        h5file.attrs[CHECKSUM_ATTR + "_datasets"] = "\n".join(sorted(names))
-    return digest
-
-
-def verify_checksum(h5file, names=None, what: str | None = None) -> bool:
-    """Recompute the checksum of an open file and compare it with its ``sha256`` attribute.
-
-    Returns False when the file carries no checksum (older files); raises :class:`InputError` naming the
-    file on a mismatch."""
-    stored = h5file.attrs.get(CHECKSUM_ATTR)
-    if stored is None:
-        return False
-    stored = _plain(stored)
-    if names is None and CHECKSUM_ATTR + "_datasets" in h5file.attrs:
-        names = _plain(h5file.attrs[CHECKSUM_ATTR + "_datasets"]).split("\n")
-    try:
-        scope = _plain(h5file.attrs.get(SCOPE_ATTR, "datasets"))
-        # files written before issue 29 carry a checksum over their datasets only
-        now = content_checksum(h5file, names) if scope == "datasets+attributes" else dataset_checksum(h5file, names)
-    except KeyError as exc:
-        label = what or _name(getattr(h5file, "filename", "?"))
-        raise InputError(f"{label}: {exc.args[0]}, which its checksum covers; the file is damaged") from None
-    if now != stored:
-        label = what or _name(getattr(h5file, "filename", "?"))
-        raise InputError(f"{label}: checksum mismatch (stored {stored[:12]}..., data {now[:12]}...); the file "
-                         "(its data or attributes) was damaged or changed after it was written")
-    return True
-
-
-def file_checksum(path, chunk: int = 1 << 20) -> str:
-    """SHA-256 (hex) of a whole file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(chunk), b""):
-            h.update(block)
-    return h.hexdigest()
