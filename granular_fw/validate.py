@@ -202,7 +202,41 @@ def check_physics(cfg) -> dict:
         raise
     except ValueError as exc:
         raise InputError(str(exc)) from None
+    info.update(_step_bounds(cfg, model))
     return info
+
+
+def _step_bounds(cfg, model) -> dict:
+    """Lower bounds of a tensile run's steps, in closed form (no BCCA built): the compression at its
+    fastest rate C_v / t_c from phi ~ 0.0085 (N/1024)^-0.58 (the first-contact cube; sweep.grid's
+    estimate) and the stretch to 0.9 phi_init (its first counted window) at v_b. Either over
+    :data:`MAX_STEPS` is refused, naming the inputs (a v_b of 1e-9 m/s passed the (0, 100) m/s check and
+    would run for ever)."""
+    try:
+        dt = float(model.default_dt())
+        tc = float(model.collision_time())
+    except (ValueError, NotImplementedError, AttributeError):  # a law without the scales: nothing to bound
+        return {}
+    out = {}
+    rate = getattr(cfg, "compression_rate", None)
+    if rate and not getattr(cfg, "initial_state", None):
+        phi_a = 0.0085 * (cfg.n / 1024) ** -0.58
+        if cfg.phi_init > phi_a:
+            steps = math.log(cfg.phi_init / phi_a) / (3.0 * rate / tc * dt)
+            out["compression_steps_lower_bound"] = check_steps(
+                steps, "the compression", f"compression_rate C_v = {rate:g} (dL/dt = -C_v L / t_c at most), t_c = "
+                f"{tc:.3g} s, dt = {dt:.3g} s, phi {phi_a:.3g} -> {cfg.phi_init:g}")
+    if hasattr(cfg, "resolved_boundary_speed") and hasattr(cfg, "box_edge"):
+        try:
+            vb = float(cfg.resolved_boundary_speed())
+        except (ValueError, NotImplementedError):
+            return out
+        if vb > 0:
+            steps = (1.0 / 0.9 - 1.0) * cfg.box_edge() / (2.0 * vb * dt)
+            out["stretch_steps_lower_bound"] = check_steps(
+                steps, "the stretch (to its first counted window at 0.9 phi_init)",
+                f"v_b = {vb:.3g} m/s, box edge L0 = {cfg.box_edge():.3g} m, dt = {dt:.3g} s")
+    return out
 
 
 # ------------------------------------------------------------------------------------------------ environment

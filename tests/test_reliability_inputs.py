@@ -237,6 +237,22 @@ def test_predictor_is_bounded():
     assert compression_steps(TensileConfig(n=64), 0.01) < validate.MAX_STEPS
 
 
+@pytest.mark.parametrize("flags,needle", [
+    (["--v-b", "1e-9"], "the stretch (to its first counted window at 0.9 phi_init) needs 3.16e+12 steps"),
+    (["--compression-rate", "1e-12"], "the compression needs 1.52e+12 steps"),
+])
+def test_absurd_runs_refused_without_a_preset(tmp_path, capsys, flags, needle):
+    """Without --accuracy no predictor runs, but a closed-form lower bound of the steps does: v_b = 1e-9 m/s
+    passed the (0, 100) m/s range and would have stretched for ever."""
+    t0 = time.perf_counter()
+    code, _, err = _cli(["tensile", "--n", 32, "--out", tmp_path / "o.h5"] + flags, capsys)
+    _refused(code, err, needle, "over the limit of 1e+09")
+    assert time.perf_counter() - t0 < 5
+    info = validate.check_physics(TensileConfig())  # the main job: far inside
+    # below the main job's own steps (~1e5 compressing, a few 1e5 stretching at N = 1024)
+    assert 1e3 < info["compression_steps_lower_bound"] < 1e6 and 1e3 < info["stretch_steps_lower_bound"] < 1e6
+
+
 # ------------------------------------------------------------------------------------------ results
 def test_failed_measurement_reasons():
     """A negative or non-finite P_max, or a stress that never rose above its start, is a failed
