@@ -268,3 +268,14 @@ def test_tensile_end_to_end_reports_every_mean_radius(tmp_path, capsys):
         assert g["median"].attrs["unit"] == "Pa"
         assert h["parameters/results/mean_radii_m/harmonic"].attrs["unit"] == "m"
     assert np.ptp(rad) > 0
+
+
+def test_config_refuses_a_box_below_twice_the_largest_pair_cutoff():
+    """N = 32, sigma = 0.4 at phi_init = 0.25: the box (1.01 um) is below twice the cutoff of the largest pair
+    (2 x 0.51 um); without the check the neighbour search stopped mid-compression with a bare ValueError."""
+    from granular_fw.preflight import InputError
+
+    with pytest.raises(InputError, match="below twice the neighbour cutoff .* largest pair"):
+        TensileConfig(n=32, phi_init=0.25, boundary_speed=0.5, seed=4, radius_sigma=0.4).check()
+    TensileConfig(n=32, phi_init=0.25, boundary_speed=0.5, seed=4).check()  # equal monomers: no such check
+    TensileConfig(n=32, phi_init=0.15, boundary_speed=0.3, seed=4, radius_sigma=0.4).check()

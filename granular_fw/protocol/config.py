@@ -242,6 +242,14 @@ class TensileConfig:
         from ..preflight import InputError
 
         model = self.model()
+        # the box at phi_init (the smallest the run reaches) must exceed twice the cutoff of the largest pair,
+        # as Simulation sets it (range x r_max / r0, skin 0.3 r_min): else the neighbour search stops mid-run
+        cut = model.interaction_range() * max(1.0, float(r.max()) / model.radius) + 0.3 * float(r.min())
+        if not self.box_edge() > 2.0 * cut:
+            raise InputError(
+                f"radius_sigma / radii_file: at phi_init = {self.phi_init:g} the box edge {self.box_edge():.4g} m of "
+                f"n = {self.n} monomers is below twice the neighbour cutoff {cut:.4g} m of the largest pair (r_max = "
+                f"{r.max():.4g} m): use more monomers (--n) or a lower phi_init")
         try:
             info = checks.check_model_validity(model, radii=r)
             if checks._jkr(model) is not None:
