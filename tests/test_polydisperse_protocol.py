@@ -279,3 +279,18 @@ def test_config_refuses_a_box_below_twice_the_largest_pair_cutoff():
         TensileConfig(n=32, phi_init=0.25, boundary_speed=0.5, seed=4, radius_sigma=0.4).check()
     TensileConfig(n=32, phi_init=0.25, boundary_speed=0.5, seed=4).check()  # equal monomers: no such check
     TensileConfig(n=32, phi_init=0.15, boundary_speed=0.3, seed=4, radius_sigma=0.4).check()
+
+
+def test_material_command_with_a_radii_file(tmp_path, capsys):
+    from granular_fw.cli import main
+
+    r = generate_bcca(16, 1e-7, seed=2, radius_sigma=0.3).radii
+    f = tmp_path / "r.txt"
+    f.write_text("".join(f"{float(x)!r}\n" for x in r))
+    assert main(["material", "ice", "--radii-file", str(f), "--n", "16", "--phi", "0.2"]) == 0
+    out = capsys.readouterr().out
+    row = next(line for line in out.splitlines() if line.strip().startswith("<r^3>/<r^2>"))
+    sauter = np.sum(r**3) / np.sum(r**2)
+    assert f"{sauter * 1e6:.4f}" in row
+    assert f"{0.12 * 3 * math.pi * GAMMA / 2 / sauter * 0.2**1.8:.4g}" in row  # Eq. 33 at phi = 0.2, by hand
+    assert "log-normal" not in out  # no expectation without sigma
