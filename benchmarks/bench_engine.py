@@ -1,6 +1,6 @@
 """Engine benchmark: full JKR-DT steps on relaxed random aggregates at phi = 0.1, against LAMMPS.
 
-    cd /work/main
+    # from the repository root
     PYTHONPATH=. .venv/bin/python benchmarks/bench_engine.py --sizes 1024 4096 16384 65536 --steps 2000 \
         --threads 1 2 --lammps                       # the table of docs/performance.md
     PYTHONPATH=. .venv/bin/python benchmarks/bench_engine.py --quick             # smoke test (N = 1024, 4096)
@@ -436,7 +436,7 @@ def subkernel_costs(s, *, reps=200, log=print):
     """ns per contact of each JKR-DT sub-kernel, called in a tight loop over the touching contacts of
     ``s`` (1 thread, CPU time, minimum of 5). Inputs: the stored history, the current geometry and
     rotation vectors of the next step, so the root solve and the yields see the changes of one step."""
-    from granular_fw.contact._vec import rotate
+    from granular_fw.contact.vec import rotate
 
     m = s.model
     p = s._params

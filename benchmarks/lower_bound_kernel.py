@@ -1,6 +1,6 @@
 """Lower bound for the engine's step: the same per-contact physics on a fixed contact list.
 
-    cd /work/main
+    # from the repository root
     PYTHONPATH=. .venv/bin/python benchmarks/lower_bound_kernel.py --sizes 1024 16384 --threads 1 2
 
 What the kernel does per step, compiled with prange, on the touching contacts of the benchmark scene
@@ -16,7 +16,7 @@ spins, but no contacts pulled apart, so that none breaks):
   depend on the thread count), then the second half kick.
 
 Every contact law sub-kernel is the model's own (``JKRDominikTielens.jkr_root`` and the others, and
-``granular_fw.contact._vec.rotate``): nothing of the physics is copied here. Left out against the
+``granular_fw.contact.vec.rotate``): nothing of the physics is copied here. Left out against the
 engine: the neighbour list (no search, no rebuilds, no non-touching pairs), making and breaking, the
 ledger and the virial, the moving box and the wrapping, the reference counting of numba's calls. What
 remains is what any step of this physics must do, so the engine's distance to it is its overhead.
@@ -47,7 +47,7 @@ CHUNK = 512
 def _kernels():
     """The model's sub-kernels, as the engine's pair kernel calls them."""
     import granular_fw as gf
-    from granular_fw.contact._vec import rotate
+    from granular_fw.contact.vec import rotate
 
     M = gf.JKRDominikTielens
     return (M.jkr_root, M.normal_force, M.sliding_yield, M.sliding_force, M.rolling_yield, M.rolling_torque,

@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit
 
 import granular_fw as gf
-from granular_fw.contact._vec import add, cross, dot, scale
+from granular_fw.contact.vec import add, cross, dot, scale
 
 SOFT = 0.1  # rolling stiffness factor
 

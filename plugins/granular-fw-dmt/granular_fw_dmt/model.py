@@ -31,9 +31,9 @@ from typing import ClassVar
 import attrs
 from numba import njit
 
-from granular_fw.contact._vec import add, axpy, cross, dot, scale, sub
 from granular_fw.contact.compose import ComposedContactModel, NormalPart, TangentialPart, parameter
 from granular_fw.contact.parts import ViscousDamping
+from granular_fw.contact.vec import add, axpy, cross, dot, scale, sub
 
 
 # ---------------------------------------------------------------- DMT normal part
@@ -208,7 +208,7 @@ class MindlinCoulomb(TangentialPart):
 # ---------------------------------------------------------------- the law
 @attrs.frozen(kw_only=True)
 class DMTMindlin(ComposedContactModel):
-    """Hertz + DMT adhesion with normal damping and a Coulomb-limited linear tangential spring.
+    """Hertz + DMT adhesion, normal damping, a Coulomb-limited linear tangential spring; t_c, dt: the composer's.
 
     Parameters
     ----------
@@ -229,14 +229,6 @@ class DMTMindlin(ComposedContactModel):
     normal_stiffness = property(DMTNormal.stiffness)
     tangential_stiffness = property(MindlinCoulomb.stiffness)
     damping_constant = property(lambda self: ViscousDamping.param_values(self)["damping"])
-
-    def collision_time(self):
-        """t_c = 1/omega_0 = sqrt((m0/2) / k_eq), k_eq = 2 E* a_eq at delta_eq: the definition behind T19 Eq. 6
-        (for JKR it gives 0.9536 for Eq. 6's 0.95); here t_c = 0.8871 r0^(7/6) rho^(1/2) gamma^(-1/6) E*^(-1/3)."""
-        return math.sqrt(0.5 * self.mass / self.normal_stiffness)
-
-    def default_dt(self):
-        return 0.1 * self.collision_time()
 
     def contact_breaking_energy(self):
         """E_b = (8/5) F_a delta_eq [J]: the work to pull a contact apart quasi-statically from delta_eq to the
