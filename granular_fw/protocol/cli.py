@@ -317,6 +317,7 @@ def _cmd_compress(args):
     from ..validate import check_physics
 
     check_physics(cfg)  # the model's validity before BCCA and the kernel build
+    cfg.check_unequal_monomers()  # radius_sigma / radii_file: each pair's validity, the box against the cutoff
     res = _locked_run(args, lambda: run_compress(cfg, targets, out=args.out, states_dir=args.states,
                                                  checkpoint_every=args.checkpoint_every, resume=not args.fresh))
     r = res["records"]

@@ -229,10 +229,10 @@ class TensileConfig:
         # resources and the model's own validity before any build or prediction (granular_fw/validate.py)
         check_resources(threads=self.threads, window=self.window, relax_steps=self.relax_steps)
         check_physics(self)
-        self._check_unequal_monomers()
+        self.check_unequal_monomers()
         return check_boundary_speed(self.resolved_boundary_speed(phi), self.sound_speed(phi), phi, self.allow_dynamic)
 
-    def _check_unequal_monomers(self) -> dict:
+    def check_unequal_monomers(self) -> dict:
         """With unequal monomers: the law's validity at the smallest and largest pair and the time step at
         the smallest (``checks.check_model_validity``, ``check_time_step``), refused as InputError."""
         r = self.scene_radii()
