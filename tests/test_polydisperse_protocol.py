@@ -294,3 +294,28 @@ def test_material_command_with_a_radii_file(tmp_path, capsys):
     assert f"{sauter * 1e6:.4f}" in row
     assert f"{0.12 * 3 * math.pi * GAMMA / 2 / sauter * 0.2**1.8:.4g}" in row  # Eq. 33 at phi = 0.2, by hand
     assert "log-normal" not in out  # no expectation without sigma
+
+
+def test_a_compressed_state_of_other_radii_is_refused(tmp_path):
+    """A state compressed with sigma = 0.4 is not stretched as sigma = 0 (or 0.2), and the reverse."""
+    import h5py
+
+    from granular_fw.protocol.pipeline import _state_config, read_state_info
+
+    path = tmp_path / "s.h5"
+    with h5py.File(path, "w") as h:
+        g = h.create_group("extra")
+        g.attrs["kind"] = "compressed_state"
+        g.attrs["config"] = json.dumps(_state_config(TensileConfig(n=64, radius_sigma=0.4)))
+    read_state_info(str(path), TensileConfig(n=64, radius_sigma=0.4))
+    for other in (TensileConfig(n=64), TensileConfig(n=64, radius_sigma=0.2)):
+        with pytest.raises(ValueError, match="radius_sigma: 0.4 vs"):
+            read_state_info(str(path), other)
+    # a state written before the key existed is a monodisperse one
+    with h5py.File(path, "a") as h:
+        cfg = _state_config(TensileConfig(n=64))
+        del cfg["radius_sigma"], cfg["radii_file"]
+        h["extra"].attrs["config"] = json.dumps(cfg)
+    read_state_info(str(path), TensileConfig(n=64))
+    with pytest.raises(ValueError, match="radius_sigma: 0.0 vs 0.4"):
+        read_state_info(str(path), TensileConfig(n=64, radius_sigma=0.4))
