@@ -19,6 +19,7 @@ import subprocess
 
 from ..atomic import atomic_write_json as _atomic_json, atomic_write_text
 from .grid import config_keys, realization_key, state_hash
+from .rows import eq33_denominator
 
 def _clean(v):
     return None if isinstance(v, float) and not math.isfinite(v) else v
@@ -258,8 +259,6 @@ def collect(out, grids=None, all_runs=False):
 # the per-point statistics: (column, value of a row) for the pinned estimator, then the other one
 def _ratio(key):
     def f(r):
-        from .fits import eq33_denominator
-
         p = r.get(key)
         return p / (0.12 * eq33_denominator(r)) if isinstance(p, (int, float)) and math.isfinite(p) else None
     return f

@@ -20,6 +20,7 @@ import numpy as np
 
 from .collect import check_kernels, format_cost, sweep_cost
 from .grid import config_keys
+from .rows import eq33_denominator, effective  # noqa: F401  (their home before issue 28)
 
 # COARSE is the pinned estimator (protocol.analysis.ESTIMATOR: T19 section 2.5 read literally), FINE the other
 FINE, COARSE = "tensile_strength_Pa", "tensile_strength_coarse_Pa"
@@ -80,18 +81,6 @@ def bootstrap(rows, stat, n_boot=1000, seed=20190415, level=0.95) -> dict:
     return out
 
 
-def effective(row, key):
-    """A regressor's value for a row: the measured phi_init, the material's gamma when not overridden."""
-    if key == "phi_init":
-        return row.get("phi_init_measured") or row["phi_init"]
-    v = row.get(key)
-    if v is None:
-        from ..materials import material
-
-        v = getattr(material(row.get("material", "ice")), key)
-    return float(v)
-
-
 def usable(rows, key=COARSE):
     """Successful runs with a finite, positive ``key``."""
     return [r for r in rows if r.get("status", "ok") == "ok" and isinstance(r.get(key), (int, float))
@@ -114,17 +103,6 @@ def power_law(rows, key=COARSE, regressors=None) -> dict:
         raise ValueError("degenerate design: a regressor takes one value")
     coef = np.linalg.lstsq(x, y, rcond=None)[0]
     return {"P0": float(np.exp(coef[0])), **{f"exp_{k}": float(c) for k, c in zip(regressors, coef[1:])}}
-
-
-def eq33_denominator(row) -> float:
-    """F_c / r0^2 phi_init^1.8 of the row's material (phi_init as measured)."""
-    if row.get("eq33_prediction_Pa"):
-        return row["eq33_prediction_Pa"] / 0.12
-    from ..materials import material
-    from ..physics import tensile_strength_eq33
-
-    over = {k: row[k] for k in ("radius", "surface_energy", "critical_rolling_displacement") if row.get(k)}
-    return float(tensile_strength_eq33(material(row.get("material", "ice"), **over), effective(row, "phi_init"), 1.0))
 
 
 def coefficient_c(rows, key=COARSE) -> dict:
