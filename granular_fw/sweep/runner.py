@@ -13,55 +13,20 @@ import collections
 import concurrent.futures as cf
 import contextlib
 import glob
-import multiprocessing
 import os
 import sys
-import threading
 import time
 import traceback
 import warnings
 
-from .collect import (VOLATILE, _clean, _now, atomic_write_json, code_commit, error_path, package_version, read_json,
+from .collect import (_clean, _now, atomic_write_json, code_commit, error_path, package_version, read_json,
                       ready_states, result_path, states_done_path)
-from .grid import NS_PER_PARTICLE_STEP as NS_PER_STEP
-from .grid import estimate_compress_steps, estimate_stretch_steps, run_hash, state_hash, state_settings
-
-WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_WAIT_POLICY": "passive"}
-_BLAS_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-
+from .grid import run_hash, state_hash, state_settings
+# the workers' environment and pools, and the plan of a sweep: their own modules since issue 28, re-exported here
+from .plan import SUPERSEDED, _lock, _supersede, compare_superseded, estimate, plan, union  # noqa: F401
+from .pool import _BLAS_ENV, WORKER_ENV, _env, _fmt, _Progress, make_executor, worker_init  # noqa: F401
 
 # --- worker side ---
-
-_GUARD = []
-
-
-def _die_with_parent():
-    """A worker exits when the sweep that started it dies (kill -9), so no orphan writes behind a rerun."""
-    if _GUARD or multiprocessing.parent_process() is None:
-        return
-    _GUARD.append(True)
-    if sys.platform.startswith("linux"):
-        with contextlib.suppress(Exception):
-            import ctypes
-            import signal
-
-            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
-    ppid = os.getppid()
-
-    def watch():
-        while os.getppid() == ppid:
-            time.sleep(1.0)
-        os._exit(3)
-
-    threading.Thread(target=watch, daemon=True, name="die-with-parent").start()
-
-
-def worker_init():
-    os.environ.update(WORKER_ENV)
-    for k, v in _BLAS_ENV.items():
-        os.environ.setdefault(k, v)
-    _die_with_parent()
-
 
 @contextlib.contextmanager
 def _captured(log_path):
@@ -177,194 +142,6 @@ def write_error(out, h, sh, settings, stage, rec, meta):
 
 
 # --- parent side ---
-
-class _Progress:
-    """done / total, failures, ETA from the cost model: a tqdm bar on a TTY, else a line every ``every`` s."""
-
-    def __init__(self, total, done, stream, every=30.0):
-        self.stream, self.every, self.t0, self.last = stream, every, time.time(), 0.0
-        self.bar = None
-        if hasattr(stream, "isatty") and stream.isatty():
-            with contextlib.suppress(ImportError):
-                from tqdm import tqdm
-
-                self.bar = tqdm(total=total, initial=done, unit="run", file=stream, dynamic_ncols=True,
-                                bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}{postfix}]")
-        self.total = total
-
-    def update(self, done, failed, running, cost_done, cost_left, force=False):
-        el = time.time() - self.t0
-        eta = _fmt(el * cost_left / cost_done) if cost_done > 0 else "?"
-        text = f"{failed} failed, {running} running, ETA {eta}"
-        if self.bar is not None:
-            self.bar.n = done + failed
-            self.bar.set_postfix_str(text, refresh=True)
-        elif force or time.time() - self.last >= self.every:
-            self.last = time.time()
-            print(f"sweep: {done}/{self.total} runs done, {text} (elapsed {_fmt(el)})", file=self.stream, flush=True)
-
-    def note(self, text):
-        if self.bar is not None:
-            self.bar.write(text, file=self.stream)
-        else:
-            print(text, file=self.stream, flush=True)
-
-    def close(self):
-        if self.bar is not None:
-            self.bar.close()
-
-
-def _fmt(s):
-    s = int(round(s))
-    return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
-
-
-@contextlib.contextmanager
-def _env(values):
-    old = {k: os.environ.get(k) for k in values}
-    os.environ.update(values)
-    try:
-        yield
-    finally:
-        for k, v in old.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-
-
-def make_executor(workers, dask=None):
-    """(executor, capacity(), close()) for the local pool or dask.distributed."""
-    if dask is None:
-        ex = cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                                    initializer=worker_init)
-        return ex, (lambda: workers), (lambda: ex.shutdown(wait=True, cancel_futures=True))
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError:
-        raise RuntimeError("--dask needs dask.distributed: pip install 'granular-fw[dask]' "
-                           "(or pip install 'dask[distributed]')") from None
-    cluster = None
-    if dask == "local":
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, env=dict(WORKER_ENV),
-                               dashboard_address=None)
-        client = Client(cluster)
-    else:
-        client = Client(dask)
-    cache = [0.0, workers]
-
-    def capacity():  # the cluster's threads, re-read every 10 s (adaptive clusters grow)
-        if time.time() - cache[0] > 10:
-            cache[0], cache[1] = time.time(), max(1, sum(client.nthreads().values()))
-        return cache[1]
-
-    def close():
-        client.close()
-        if cluster is not None:
-            cluster.close()
-
-    return client.get_executor(pure=False), capacity, close
-
-
-@contextlib.contextmanager
-def _lock(out):
-    try:
-        import fcntl
-    except ImportError:  # pragma: no cover
-        yield
-        return
-    fh = open(os.path.join(out, ".lock"), "a+")
-    try:
-        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        fh.close()
-        raise RuntimeError(f"another sweep is writing {out}; wait for it or use another --out") from None
-    try:
-        yield
-    finally:
-        fh.close()
-
-
-def plan(grid, out):
-    """What is left to do: runs by hash, the pending runs grouped by state, the compressions needed."""
-    runs = {run_hash(s): s for s in grid.runs}
-    done = {h for h in runs if os.path.exists(result_path(out, h))}
-    failed = {h for h in runs if h not in done and os.path.exists(error_path(out, h))}
-    groups = collections.OrderedDict()
-    for h, s in runs.items():
-        if h not in done:
-            groups.setdefault(state_hash(s), []).append(h)
-    need = {}
-    for sh, hs in groups.items():
-        missing = sorted({runs[h]["phi_init"] for h in hs} - set(ready_states(out, sh)))
-        if missing:
-            need[sh] = tuple(missing)
-    return runs, done, failed, groups, need
-
-
-def estimate(grid, out, workers=1):
-    """Runs, compressions and estimated cost (particle-steps, core-hours) of what is left."""
-    runs, done, failed, groups, need = plan(union(grid), out)
-    comp = {sh: estimate_compress_steps(runs[groups[sh][0]], max(t)) * runs[groups[sh][0]]["n"] for sh, t in need.items()}
-    stre = {h: estimate_stretch_steps(runs[h]) * runs[h]["n"] for hs in groups.values() for h in hs}
-    ps = sum(comp.values()) + sum(stre.values())
-    core_h = ps * NS_PER_STEP / 3600
-    return {"runs": len(runs), "done": len(done), "failed": len(failed), "to_run": len(runs) - len(done),
-            "compressions": len(need), "particle_steps": ps, "compress_particle_steps": sum(comp.values()),
-            "core_hours": core_h, "wall_hours": core_h / max(1, workers), "_costs": (comp, stre)}
-
-
-def union(grids):
-    """One grid of the runs of several (each run once), so that they share one pool and their states."""
-    from .grid import Grid
-
-    if not isinstance(grids, (list, tuple)):
-        return grids
-    runs = list({run_hash(s): s for g in grids for s in g.runs}.values())
-    opts = {k: v for g in reversed(grids) for k, v in g.options.items()}
-    return Grid(name="+".join(g.name for g in grids), runs=runs, options=opts, source="")
-
-
-SUPERSEDED = "superseded"  # out/runs/superseded/: the results a --rerun replaced
-
-
-def _supersede(out, hashes) -> list:
-    """Move the finished results of ``hashes`` to runs/superseded/ so that they run again from their
-    compressed states. A run whose superseded copy already exists keeps its current result: that is a
-    rerun interrupted earlier, and running the same command again resumes it instead of starting over."""
-    sdir = os.path.join(out, "runs", SUPERSEDED)
-    os.makedirs(sdir, exist_ok=True)
-    moved = []
-    for h in hashes:
-        src, dst = result_path(out, h), os.path.join(sdir, h + ".json")
-        if os.path.exists(src) and not os.path.exists(dst):
-            os.replace(src, dst)
-            moved.append(h)
-    return moved
-
-
-def compare_superseded(out, hashes) -> dict:
-    """{"same": [...], "differ": {hash: [result keys that differ]}, "pending": [...]} between each rerun's
-    result and the one it superseded (timings, provenance and the stress curve left out)."""
-    rep = {"same": [], "differ": {}, "pending": []}
-    for h in hashes:
-        old = read_json(os.path.join(out, "runs", SUPERSEDED, h + ".json"))
-        new = read_json(result_path(out, h))
-        if old is None:
-            continue
-        if new is None:
-            rep["pending"].append(h)
-            continue
-        a, b = old.get("results", {}), new.get("results", {})
-        # the results both record: a key an upgrade added (or dropped) is not a different result
-        keys = sorted(k for k in set(a) & set(b) if k not in VOLATILE and k != "stress_curve")
-        diff = [k for k in keys if a.get(k) != b.get(k)]
-        if diff:
-            rep["differ"][h] = diff
-        else:
-            rep["same"].append(h)
-    return rep
-
 
 def run_sweep(grids, out, workers=None, dask=None, h5md=False, checkpoint_every=None, retry_failed=True,
               stream=None, every=30.0, rerun=False) -> dict:
