@@ -111,11 +111,9 @@ class Simulation:
         self._wrap_initial()
         # refuse inputs the model cannot integrate (coincident or deeply overlapping monomers, dt or k_n
         # past their stability bounds) and warn where the physics leaves its validity (docs/hard_cases.md)
-        if self.polydisperse:
-            _check_poly_scene(self)
-        else:
-            checks.check_scene(self.x, self.v, self.model, self.dt, self.box_lengths,
-                               self.boundary.motion(self.box)["image_velocity"])
+        checks.check_scene(self.x, self.v, self.model, self.dt, self.box_lengths,
+                           self.boundary.motion(self.box)["image_velocity"],
+                           radii=self.radii if self.polydisperse else None)
         self._seed = None if contacts is None else np.asarray(contacts, dtype=np.int64).reshape(-1, 2)
         if self._seed is not None and (self._seed.min(initial=0) < 0 or self._seed.max(initial=0) >= n):
             raise ValueError(f"contacts must index particles 0..{n - 1}")
@@ -538,30 +536,6 @@ def _energy_pass(model, effects, parallel, poly=False):
         kern = _ENERGY_KERNELS[kkey]
         _ENERGY_CACHE[key] = builder.build_energy_pass(kern, len(model.stored_channels), bool(parallel), bool(poly))
     return _ENERGY_CACHE[key]
-
-
-def _check_poly_scene(sim):
-    """check_scene for unequal radii: the model and time-step checks as they are, the starting overlaps
-    against r_i + r_j (deep above 0.1 R of the pair, or 2 delta0 at R if larger), the velocity checks
-    at the smallest monomer's scales."""
-    if not checks._ENABLED[0]:
-        return
-    m = sim.model
-    checks.check_model_validity(m)
-    checks.check_damping(m, sim.dt)
-    r = sim.radii
-    pairs, d = checks.close_pairs(sim.x, 2.0 * sim._rmax, sim.box_lengths)
-    if len(pairs):
-        ri, rj = r[pairs[:, 0]], r[pairs[:, 1]]
-        R = ri * rj / (ri + rj)
-        lim = np.maximum(0.1 * R, 2.0 * m.constants.delta0 * np.cbrt(2.0 * R / m.radius))
-        deep = (ri + rj - d) > lim
-        if np.any(d < 1e-9 * m.radius) or np.any(deep):
-            q = int(np.argmax(ri + rj - d - lim))
-            i, j = (int(t) for t in pairs[q])
-            raise ValueError(f"particles {i} and {j} overlap by {(ri[q] + rj[q] - d[q]):.3g} m (radii {ri[q]:.4g} and "
-                             f"{rj[q]:.4g} m, centre distance {d[q]:.4g} m); starting overlaps must stay below "
-                             f"{lim[q]:.3g} m for that pair (hit-and-stick contacts sit at r_i + r_j)")
 
 
 _PAIR_CACHE: dict = {}
