@@ -206,9 +206,12 @@ def test_jkr_default_run_unchanged(tmp_path):
     # the trajectory is that of 3da6412 bitwise (steps, contacts); P_max moved in the 14th digit
     # (58476.90659513437 before) when the stress windows became differences of running totals that are
     # never reset (observers own their windows, issue 10), instead of sums reset at every window
-    assert res["tensile_strength_Pa"] == 58476.90659513383
-    assert res["tensile_strength_coarse_Pa"] == 58476.90659513383
-    assert res["tensile_strength_Pa"] == pytest.approx(58476.90659513437, rel=1e-13)
+    # Kernel k2 (issue 24: one Chebyshev step for the JKR root, pointers renormalised without a root)
+    # moved it in the 12th digit (58476.90659513383 in k1) with the same steps and contacts
+    assert res["kernel_version"] == "k2"
+    assert res["tensile_strength_Pa"] == 58476.90659532238
+    assert res["tensile_strength_coarse_Pa"] == 58476.90659532238
+    assert res["tensile_strength_Pa"] == pytest.approx(58476.90659513383, rel=1e-11)
     assert res["steps"] == 35400
 
 
