@@ -49,6 +49,23 @@ def run(args):
             os.replace(out + ".json.tmp", out + ".json")
 
 
+def ledger_closure(h5md_path):
+    """max_t |E_total(t) - E_total(0)| over the energy that moved (dissipated + |boundary work| at the end),
+    from the run's H5MD energy observables."""
+    import h5py
+    import numpy as np
+
+    if not os.path.exists(h5md_path):
+        return None
+    with h5py.File(h5md_path, "r") as f:
+        g = f["observables/energy"]
+        ch = {k: np.asarray(g[k]["value"]) for k in g}
+    work = ch.pop("boundary_work", 0.0)
+    total = sum(ch.values()) - work
+    moved = sum(ch[k][-1] for k in ch if k.startswith("dissipated")) + abs(np.ravel(work)[-1])
+    return float(np.max(np.abs(total - total[0])) / moved)
+
+
 def table(args):
     rows = []
     for path in sorted(glob.glob(os.path.join(args.dir, "old", "s*.json")),
@@ -57,7 +74,11 @@ def table(args):
         new = os.path.join(args.dir, "new" if os.path.isdir(os.path.join(args.dir, "new")) else "k2", f"s{seed}.json")
         if not os.path.exists(new):
             continue
-        rows.append((seed, json.load(open(path)), json.load(open(new))))
+        a, b = json.load(open(path)), json.load(open(new))
+        for d, p in ((a, path), (b, new)):
+            if "ledger_closure" not in d:
+                d["ledger_closure"] = ledger_closure(p[:-5] + ".h5md")
+        rows.append((seed, a, b))
     out = {"seeds": [r[0] for r in rows], "quantities": {}}
     for key, norm, label in KEYS:
         def val(d):
