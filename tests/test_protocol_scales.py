@@ -300,11 +300,28 @@ def test_dense_silicate_runs_static_with_no_warning(tmp_path):
     default: no warning from any check, the kinetic energy per monomer below E_break, quasi-static."""
     from granular_fw.protocol.pipeline import run_tensile
 
+    import h5py
+
     cfg = TensileConfig(material="silicate", n=64, phi_init=0.4, seed=2)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
+    with warnings.catch_warnings(record=True) as seen:
         res = run_tensile(cfg, out=str(tmp_path / "s.h5md"), plots=False)
+    assert not [w for w in seen if issubclass(w.category, UserWarning)], [str(w.message) for w in seen]
     assert res["quasi_static"] is True
     assert res["boundary_speed_over_breaking_speed"] == pytest.approx(DEFAULT_BREAKING_RATIO, rel=1e-12)
     assert 0 < res["compression_max_kinetic_over_breaking_spanning"] < Compress.STATIC_KINETIC_RATIO
+    assert res["compression_min_throttle"] < 1.0  # the kinetic energy did steer the face here
     assert math.isfinite(res["tensile_strength_Pa"]) and res["tensile_strength_Pa"] > 0
+    # killed late in the compression, with the throttle engaged, and resumed: the same run bitwise
+    comp = res["steps"] - res["stretch_steps"] - res["relax_steps"]
+    out = str(tmp_path / "r.h5md")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cut = run_tensile(cfg, out=out, plots=False, checkpoint_every=1000, max_steps=int(0.9 * comp))
+        assert "interrupted_at_step" in cut
+        with h5py.File(out + ".ckpt") as h:
+            import json
+
+            assert json.loads(h["extra"].attrs["stages"])[0]["throttle"] < 1.0
+        again = run_tensile(cfg, out=out, plots=False, checkpoint_every=1000)
+    assert (again["tensile_strength_Pa"], again["steps"], again["compression_min_throttle"]) == (
+        res["tensile_strength_Pa"], res["steps"], res["compression_min_throttle"])
