@@ -402,8 +402,11 @@ def test_a_killed_compression_resumes_from_its_checkpoint(tmp_path, monkeypatch)
     cut = run_compress(cfg, targets, out=str(sdir / "compress.h5"), states_dir=str(sdir), checkpoint_every=1000,
                        max_steps=ref["steps"] // 2)
     assert "interrupted_at_step" in cut
+    from granular_fw.checksum import write_checksum
+
     with h5py.File(sdir / "compress.h5.ckpt", "a") as h:
         h["extra"].attrs["wall_s"] = 1e6
+        write_checksum(h)  # the checksum covers attributes (issue 29): a marked checkpoint is re-sealed
     res = compress_task(str(tmp_path / "cut"), sh, settings, targets, {}, checkpoint_every=1000)
     assert res["ok"] and res["steps"] == ref["steps"], res
     rec = read_json(states_done_path(str(tmp_path / "cut"), sh), None)["compressions"][-1]
