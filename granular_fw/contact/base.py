@@ -121,7 +121,7 @@ class ContactModel(abc.ABC):
     def breaking_speed(self) -> float | None:
         """v_break = sqrt(2 E_break / m0) [m/s], the speed at which a monomer carries the energy that breaks one
         contact (``contact_breaking_energy``), or None where the law gives none. The default stretching
-        speed and the compression face once the network spans are held to fractions of it."""
+        speed and the compression face are held to fractions of it."""
         e = self.contact_breaking_energy()
         if not e:
             return None

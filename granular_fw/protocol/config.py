@@ -107,9 +107,10 @@ class TensileConfig:
     spanning_speed_ratio: float | None = attrs.field(
         default=0.3, converter=attrs.converters.optional(float),
         validator=attrs.validators.optional(_in(0, 10, "beta_s (spanning_speed_ratio)")))
-    # ... and, once the network spans, below this x the law's breaking speed v_break = sqrt(2 E_break / m0)
-    # (None: no such cap, the runs before issue 24): the kinetic criterion of Compress as a cap on the face,
-    # static up to 0.31 v_break in every silicate compression measured (docs/tensile.md, "Settings")
+    # ... and, from the start, below this x the law's breaking speed v_break = sqrt(2 E_break / m0), lowered
+    # while the kinetic energy per monomer exceeds E_break / 4 (Compress.steer; None: no such cap, the runs
+    # before issue 24): static up to 0.31 v_break in every silicate compression measured (docs/tensile.md,
+    # "Defaults from the law's own scales")
     compression_breaking_ratio: float | None = attrs.field(
         default=0.25, converter=attrs.converters.optional(float),
         validator=attrs.validators.optional(_in(0, 10, "compression_breaking_ratio (face speed / v_break)")))
