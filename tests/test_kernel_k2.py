@@ -15,7 +15,7 @@ import pytest
 from numba import njit
 
 import granular_fw as gf
-from granular_fw.contact._vec import cross, normalize, rotate
+from granular_fw.contact.vec import cross, normalize, rotate
 from granular_fw.contact.parts.jkr import CHEBYSHEV_STEP, X_BREAK, jkr_root, normal_force
 from granular_fw.engine import KERNEL_VERSION
 
