@@ -278,15 +278,15 @@ def make_sim(agg, *, threads, observers=True, effects=None, dt=None, every=OBS_E
             inv[order] = np.arange(order.shape[0])
             pairs = inv[pairs]
     obs = [EnergyLedger(every=every), VirialStress(every=every)] if observers else []
-    radii = None
+    kw = {}
     if polydisperse:
         # the polydisperse kernel on the same geometry: radii r0 (1 + 1e-9 u), so only the cost differs
-        radii = model.radius * (1.0 + 1e-9 * np.random.default_rng(0).random(x.shape[0]))
+        # (passed only then: compare_engine.py runs this scene on checkouts from before radii existed)
+        kw["radii"] = model.radius * (1.0 + 1e-9 * np.random.default_rng(0).random(x.shape[0]))
         dt = model.default_dt() if dt is None else dt
     return gf.Simulation(x, velocities=v, spins=w, model=model,
                          boundary=gf.MovingPeriodic((L, L, L), boundary_speed=boundary_speed, axis=0),
-                         observers=obs, effects=effects, dt=dt, threads=threads, skin=skin, contacts=pairs,
-                         radii=radii)
+                         observers=obs, effects=effects, dt=dt, threads=threads, skin=skin, contacts=pairs, **kw)
 
 
 def contact_set(sim):

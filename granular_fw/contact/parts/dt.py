@@ -17,6 +17,22 @@ from .._vec import add, axpy, cross, dot, normalize, scale, sub
 from ..compose import RollingPart, TangentialPart, TwistingPart
 
 
+# ---------------------------------------------------------------- the shared pointer slip
+@njit(inline="always")
+def pointer_slip(v, v2, limit, ni, nj):
+    """A displacement v (|v|^2 = v2) past its yield ``limit``: the slip Delta = (1 - limit/|v|) v that puts it
+    back on the yield surface, W07's factors alpha_k = 1/(1 - (n_k . Delta/|Delta|)^2) by which each pointer
+    must move for its projection to take its share of Delta, and the excess |v| - limit. Each yield below
+    moves the pointers by its own multiples of alpha_k Delta."""
+    vn = math.sqrt(v2)
+    s = 1.0 - limit / vn
+    delta = scale(s, v)
+    dh = scale(1.0 / (s * vn), delta)
+    ai = 1.0 / (1.0 - dot(ni, dh) ** 2)
+    aj = 1.0 / (1.0 - dot(nj, dh) ** 2)
+    return delta, ai, aj, vn - limit
+
+
 # ---------------------------------------------------------------- sliding
 @njit
 def sliding_displacement(p, ni, nj, n):
@@ -32,14 +48,8 @@ def sliding_yield(p, ni, nj, n):
     zeta, dnn = sliding_displacement(p, ni, nj, n)
     z2 = dot(zeta, zeta)
     if z2 > p.xi_s * p.xi_s:  # compared squared: the root is paid only when the yield fires
-        zn = math.sqrt(z2)
-        s = 1.0 - p.xi_s / zn
-        delta = scale(s, zeta)
-        dl = s * zn
-        dh = scale(1.0 / dl, delta)
-        ai = 1.0 / (1.0 - dot(ni, dh) ** 2)
-        aj = 1.0 / (1.0 - dot(nj, dh) ** 2)
-        return normalize(axpy(-ai / (2.0 * p.r0), delta, ni)), normalize(axpy(aj / (2.0 * p.r0), delta, nj)), zn - p.xi_s
+        delta, ai, aj, excess = pointer_slip(zeta, z2, p.xi_s, ni, nj)
+        return normalize(axpy(-ai / (2.0 * p.r0), delta, ni)), normalize(axpy(aj / (2.0 * p.r0), delta, nj)), excess
     return ni, nj, 0.0
 
 
@@ -85,14 +95,9 @@ def sliding_yield_pair(p, ni, nj, n, ri, rj):
     zeta, wn = sliding_displacement_pair(p, ni, nj, n, ri, rj)
     z2 = dot(zeta, zeta)
     if z2 > p.xi_s * p.xi_s:
-        zn = math.sqrt(z2)
-        s = 1.0 - p.xi_s / zn
-        delta = scale(s, zeta)
-        dh = scale(1.0 / (s * zn), delta)
-        ai = 1.0 / (1.0 - dot(ni, dh) ** 2)
-        aj = 1.0 / (1.0 - dot(nj, dh) ** 2)
+        delta, ai, aj, excess = pointer_slip(zeta, z2, p.xi_s, ni, nj)
         rs = ri + rj
-        return normalize(axpy(-ai / rs, delta, ni)), normalize(axpy(aj / rs, delta, nj)), zn - p.xi_s
+        return normalize(axpy(-ai / rs, delta, ni)), normalize(axpy(aj / rs, delta, nj)), excess
     return ni, nj, 0.0
 
 
@@ -150,13 +155,8 @@ def rolling_yield(p, ni, nj):
     xi = scale(R, add(ni, nj))
     x2 = dot(xi, xi)
     if x2 > p.xi_r * p.xi_r:  # compared squared: the root is paid only when the yield fires
-        xn = math.sqrt(x2)
-        s = 1.0 - p.xi_r / xn
-        delta = scale(s, xi)
-        dh = scale(1.0 / (s * xn), delta)
-        ai = 1.0 / (1.0 - dot(ni, dh) ** 2)
-        aj = 1.0 / (1.0 - dot(nj, dh) ** 2)
-        return normalize(axpy(-ai / p.r0, delta, ni)), normalize(axpy(-aj / p.r0, delta, nj)), xn - p.xi_r
+        delta, ai, aj, excess = pointer_slip(xi, x2, p.xi_r, ni, nj)
+        return normalize(axpy(-ai / p.r0, delta, ni)), normalize(axpy(-aj / p.r0, delta, nj)), excess
     return ni, nj, 0.0
 
 
@@ -186,13 +186,8 @@ def rolling_yield_pair(p, ni, nj, ri, rj):
     xi = scale(p.reduced_radius, add(ni, nj))
     x2 = dot(xi, xi)
     if x2 > p.xi_r * p.xi_r:
-        xn = math.sqrt(x2)
-        s = 1.0 - p.xi_r / xn
-        delta = scale(s, xi)
-        dh = scale(1.0 / (s * xn), delta)
-        ai = 1.0 / (1.0 - dot(ni, dh) ** 2)
-        aj = 1.0 / (1.0 - dot(nj, dh) ** 2)
-        return normalize(axpy(-ai / ri, delta, ni)), normalize(axpy(-aj / rj, delta, nj)), xn - p.xi_r
+        delta, ai, aj, excess = pointer_slip(xi, x2, p.xi_r, ni, nj)
+        return normalize(axpy(-ai / ri, delta, ni)), normalize(axpy(-aj / rj, delta, nj)), excess
     return ni, nj, 0.0
 
 
