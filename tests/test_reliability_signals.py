@@ -34,6 +34,9 @@ def test_deferred_signal_stops_at_the_chunk_hook_with_a_checkpoint():
     """Inside ``deferred()`` a first signal is only recorded; the chunk hook writes the checkpoint and
     raises Interrupted(exit 130 / 143, what was kept); a second signal stops at once."""
     saved = []
+    # the handler deferred() must restore: Python's default_int_handler, or SIG_IGN where the suite was
+    # started in the background by a shell without job control (SIGINT ignored from the start)
+    before = signal.getsignal(signal.SIGINT)
 
     class Sim:
         step = 700
@@ -60,7 +63,7 @@ def test_deferred_signal_stops_at_the_chunk_hook_with_a_checkpoint():
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(0.01)
             interrupt.chunk_hook(None)(Sim(), 0)
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    assert signal.getsignal(signal.SIGINT) is before  # restored
 
 
 # ------------------------------------------------------------------------------------------ the loop
