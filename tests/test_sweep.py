@@ -531,3 +531,45 @@ def test_two_kernel_versions_are_never_pooled():
     with pytest.raises(KernelMixError, match="the runs of this fit mix kernel versions"):
         fit_c(rows, n_boot=10)
     assert fit_c([r for r in rows if "kernel_version" not in r], n_boot=10).n_seeds == 2
+
+
+def test_records_of_another_kernel_are_never_counted_as_done(tmp_path):
+    """A result or a compressed state made by another kernel formulation (issue 24: k1 records carry no
+    ``kernel_version``) is not done: the states are not ready, and run_sweep moves the result to
+    runs/superseded/ before planning, so it runs again instead of being pooled with this kernel's."""
+    import json
+
+    from granular_fw.engine import KERNEL_VERSION
+    from granular_fw.sweep.collect import ready_states, record_kernel, result_path, states_done_path
+    from granular_fw.sweep.plan import plan
+
+    grid = tmp_path / "tiny.toml"
+    grid.write_text(TINY)
+    g = load_grid(grid)
+    out = tmp_path / "sw"
+    (out / "runs").mkdir(parents=True)
+    h = run_hash(g.runs[0])
+    sh = state_hash(g.runs[0])
+    with open(result_path(str(out), h), "w") as fh:
+        json.dump({"tensile_strength_Pa": 1.0}, fh)  # a k1 record: no kernel_version
+    sdir = out / "states" / sh
+    sdir.mkdir(parents=True)
+    (sdir / "state_phi0.3.h5").write_bytes(b"x")
+    with open(states_done_path(str(out), sh), "w") as fh:
+        json.dump({"states": {"0.3": "state_phi0.3.h5"}, "compressions": []}, fh)
+    assert record_kernel({}) == "k1" and KERNEL_VERSION != "k1"
+    assert ready_states(str(out), sh) == {}  # compressed by k1: not ready for this kernel
+    runs, done, *_ = plan(g, str(out))
+    assert h in done  # the plan alone sees a file ...
+    from granular_fw.sweep import runner
+
+    from granular_fw.sweep.plan import supersede_other_kernels
+
+    assert supersede_other_kernels(g, str(out), KERNEL_VERSION) == [h]  # what run_sweep does before planning
+    runs, done, *_ = plan(g, str(out))
+    assert h not in done
+    assert (out / "runs" / "superseded" / f"{h}.json").exists()
+    with open(result_path(str(out), h), "w") as fh:
+        json.dump({"tensile_strength_Pa": 1.0, "kernel_version": KERNEL_VERSION}, fh)
+    assert supersede_other_kernels(g, str(out), KERNEL_VERSION) == []  # this kernel's result stays done
+    assert h in plan(g, str(out))[1]

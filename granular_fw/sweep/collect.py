@@ -50,9 +50,20 @@ def states_done_path(out, sh):
     return os.path.join(out, "states", sh, "done.json")
 
 
+def record_kernel(rec) -> str:
+    """The kernel formulation a record (run result or states' done.json) was made by ("k1" before it was
+    recorded, issue 24)."""
+    return (rec or {}).get("kernel_version") or "k1"
+
+
 def ready_states(out, sh) -> dict:
-    """{phi_init: state file} of a finished compression (``done.json`` is written after all its states)."""
+    """{phi_init: state file} of a finished compression (``done.json`` is written after all its states).
+    States compressed by another kernel formulation are not ready: a stretch from them would mix two."""
+    from ..engine import KERNEL_VERSION
+
     info = read_json(states_done_path(out, sh), {})
+    if info and record_kernel(info) != KERNEL_VERSION:
+        return {}
     d = os.path.dirname(states_done_path(out, sh))
     return {float(k): os.path.join(d, f) for k, f in info.get("states", {}).items() if os.path.isfile(os.path.join(d, f))}
 

@@ -90,6 +90,17 @@ def _supersede(out, hashes) -> list:
     return moved
 
 
+def supersede_other_kernels(grid, out, kernel) -> list:
+    """Move the finished results of ``grid`` made by another kernel formulation than ``kernel`` to
+    runs/superseded/ (they run again): a round-off change of the per-contact arithmetic is another draw of
+    each realization, so tables and fits never pool two (issue 24, item 5)."""
+    from .collect import read_json, record_kernel
+
+    stale = [h for h in (run_hash(s) for s in grid.runs)
+             if os.path.exists(result_path(out, h)) and record_kernel(read_json(result_path(out, h), {})) != kernel]
+    return _supersede(out, stale) if stale else []
+
+
 def compare_superseded(out, hashes) -> dict:
     """{"same": [...], "differ": {hash: [result keys that differ]}, "pending": [...]} between each rerun's
     result and the one it superseded (timings, provenance and the stress curve left out)."""

@@ -20,10 +20,11 @@ import traceback
 import warnings
 
 from .collect import (_clean, _now, atomic_write_json, code_commit, error_path, package_version, read_json,
-                      ready_states, result_path, states_done_path)
+                      ready_states, record_kernel, result_path, states_done_path)
 from .grid import run_hash, state_hash, state_settings
 # the workers' environment and pools, and the plan of a sweep: their own modules since issue 28, re-exported here
-from .plan import SUPERSEDED, _lock, _supersede, compare_superseded, estimate, plan, union  # noqa: F401
+from .plan import (SUPERSEDED, _lock, _supersede, compare_superseded, estimate, plan,  # noqa: F401
+                   supersede_other_kernels, union)
 from .pool import _BLAS_ENV, WORKER_ENV, _env, _fmt, _Progress, make_executor, worker_init  # noqa: F401
 
 # --- worker side ---
@@ -85,6 +86,9 @@ def compress_task(out, sh, settings, targets, meta, checkpoint_every=None):
             raise RuntimeError(f"the compression ended without reaching phi = {missing}")
         info = read_json(states_done_path(out, sh), {"settings": state_settings(settings), "states": {},
                                                      "compressions": []})
+        if record_kernel(info) != meta.get("kernel_version", record_kernel(info)):
+            info["states"] = {}  # states of another kernel formulation are replaced, never mixed with these
+        info["kernel_version"] = meta.get("kernel_version", record_kernel(info))
         info["states"].update({repr(float(t)): os.path.basename(p) for t, p in res["states"].items()})
         info["compressions"].append({"targets": sorted(targets), "steps": int(res["steps"]), "n": cfg.n,
                                      "wall_time_s": res["wall_time_s"], "finished": _now(),
@@ -181,6 +185,12 @@ def run_sweep(grids, out, workers=None, dask=None, h5md=False, checkpoint_every=
             _supersede(out, [run_hash(s) for s in grid.runs])
             sdir = os.path.join(out, "runs", SUPERSEDED)
             rerun_hashes = [h for h in (run_hash(s) for s in grid.runs) if os.path.exists(os.path.join(sdir, h + ".json"))]
+        # a result of another kernel formulation is another draw of its realization: it is moved to
+        # runs/superseded/ and runs again, so no table or fit ever pools two kernels (issue 24, item 5)
+        moved = supersede_other_kernels(grid, out, KERNEL_VERSION)
+        if moved:
+            print(f"{len(moved)} finished runs were made by another kernel formulation than {KERNEL_VERSION}: "
+                  f"moved to runs/{SUPERSEDED}/, running them again", file=stream or sys.stdout)
         est = estimate(grid, out, workers)
         runs, done0, failed0, groups, need = plan(grid, out)
         comp_cost, stretch_cost = est["_costs"]
