@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import granular_fw as gf
+from cli_harness import cli, refused
 from granular_fw import preflight
 from granular_fw.aggregates.io import read_h5md, read_h5md_frame
 from granular_fw.cli import main
@@ -27,25 +28,8 @@ N = 12
 L = 40 * R0
 
 
-def _cli(argv, capsys):
-    """granular_fw.cli.main in-process: (exit code, stdout, stderr)."""
-    code = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def _refused(code, err, *needles, only=True):
-    """Exit 2, no traceback, a ``granular-fw <cmd>: error: ...`` line (``only``: and nothing else on stderr)."""
-    assert code == 2, err
-    assert "Traceback" not in err
-    lines = err.strip().splitlines()
-    at = [k for k, ln in enumerate(lines) if ln.startswith("granular-fw ") and ": error: " in ln]
-    assert at, err
-    if only:
-        assert len(lines) == 1, err
-    refusal = "\n".join(lines[at[-1]:])
-    for s in needles:
-        assert s in refusal, err
+_cli = cli
+_refused = refused
 
 
 @pytest.fixture(scope="module")

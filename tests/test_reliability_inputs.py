@@ -15,8 +15,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import granular_fw as gf
+from cli_harness import cli, refused
 from granular_fw import checks, validate
-from granular_fw.cli import main
 from granular_fw.materials import material
 from granular_fw.preflight import InputError
 from granular_fw.protocol.analysis import measurement_failure
@@ -24,17 +24,11 @@ from granular_fw.protocol.presets import AccuracyConfig, compression_steps
 from granular_fw.protocol.tensile import TensileConfig
 
 
-def _cli(argv, capsys):
-    code = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return code, out, err
+_cli = cli
 
 
 def _refused(code, err, *needles):
-    assert code == 2, err
-    assert "Traceback" not in err and "internal error" not in err, err
-    for s in needles:
-        assert s in err, err
+    refused(code, err, *needles, only=False, anywhere=True)
 
 
 # ------------------------------------------------------------------------------------------ the schema

@@ -18,25 +18,20 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import granular_fw as gf
+from cli_harness import cli, refused
 from granular_fw import preflight
 from granular_fw.atomic import clean_stale_temporaries, output_lock, stale_temporaries
-from granular_fw.cli import build_parser, main
+from granular_fw.cli import build_parser
 from granular_fw.observe.h5md import H5MDWriter
 from granular_fw.preflight import InputError
 from granular_fw.protocol.cli import _check_outputs
 
 
-def _cli(argv, capsys):
-    code = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return code, out, err
+_cli = cli
 
 
 def _refused(code, err, *needles):
-    assert code == 2, err
-    assert "Traceback" not in err and "internal error" not in err, err
-    for s in needles:
-        assert s in err, err
+    refused(code, err, *needles, only=False, anywhere=True)
 
 
 # --------------------------------------------------------------------------------------------- equal paths
