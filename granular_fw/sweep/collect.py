@@ -240,11 +240,9 @@ def columns(rows) -> list[str]:
     return head[:n_settings] + [k for k in PRIMARY if k in seen] + rest + [k for k in TRAILER if k in seen]
 
 
-def write_table(out, rows) -> tuple[str, str]:
-    """``table.json`` (a list of rows, nulls for blanks) and ``table.csv`` (repr floats: exact round trip)."""
-    cols = columns(rows)
-    full = [{c: _clean(r.get(c)) for c in cols} for r in rows]
-    jpath, cpath = os.path.join(out, "table.json"), os.path.join(out, "table.csv")
+def _write_json_csv(out, stem, cols, full) -> tuple[str, str]:
+    """``<stem>.json`` (the rows, nulls for blanks) and ``<stem>.csv`` (repr floats: exact round trip)."""
+    jpath, cpath = os.path.join(out, stem + ".json"), os.path.join(out, stem + ".csv")
     atomic_write_json(jpath, full)
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
@@ -253,6 +251,12 @@ def write_table(out, rows) -> tuple[str, str]:
         w.writerow({c: "" if v is None else v for c, v in r.items()})
     atomic_write_text(cpath, buf.getvalue())
     return cpath, jpath
+
+
+def write_table(out, rows) -> tuple[str, str]:
+    """``table.json`` and ``table.csv``, one row per run."""
+    cols = columns(rows)
+    return _write_json_csv(out, "table", cols, [{c: _clean(r.get(c)) for c in cols} for r in rows])
 
 
 def collect(out, grids=None, all_runs=False):
@@ -336,15 +340,7 @@ def write_points(out, pts) -> tuple[str, str]:
     cols = list(dict.fromkeys(k for p in pts for k in p if k != "seeds")) + ["seeds"]
     full = [{c: _clean(p.get(c)) if c != "seeds" else " ".join(map(str, p.get("seeds", []))) for c in cols}
             for p in pts]
-    jpath, cpath = os.path.join(out, "points.json"), os.path.join(out, "points.csv")
-    atomic_write_json(jpath, full)
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
-    w.writeheader()
-    for p in full:
-        w.writerow({c: "" if v is None else v for c, v in p.items()})
-    atomic_write_text(cpath, buf.getvalue())
-    return cpath, jpath
+    return _write_json_csv(out, "points", cols, full)
 
 
 def load_table(path) -> list[dict]:
