@@ -226,3 +226,29 @@ def test_random_polydisperse_scene_conserves_momentum_and_closes_the_ledger(seed
     assert np.allclose(sim.angular_momentum(), l0, rtol=0, atol=1e-9 * lscale)
     e1 = sim.energies()
     assert abs(e1["total"] - e0["total"]) <= 1e-3 * scale_e
+
+
+def test_an_overridden_role_without_an_unequal_sphere_form_refuses_polydisperse():
+    """A law that overrides a role whose part has an unequal-sphere form (here the sliding force) would have
+    its override silently ignored by the polydisperse kernel: it is refused instead, naming the role; the
+    monodisperse scene runs the override."""
+    import attrs
+    from numba import njit
+
+    from granular_fw.contact.parts.dt import sliding_force
+
+    @njit
+    def softer(p, ni, nj, n, d):
+        f, a, b = sliding_force(p, ni, nj, n, d)
+        return (0.5 * f[0], 0.5 * f[1], 0.5 * f[2]), a, b
+
+    @attrs.frozen(kw_only=True)
+    class Softer(gf.JKRDominikTielens):
+        sliding_force = staticmethod(softer)
+
+    m = Softer(material="ice")
+    r0 = m.radius
+    gf.Simulation([[0, 0, 0], [2 * r0, 0, 0]], model=m, contacts=[[0, 1]]).run(10)
+    sim = gf.Simulation([[0, 0, 0], [1.6 * r0, 0, 0]], model=m, radii=[0.6 * r0, r0], contacts=[[0, 1]])
+    with pytest.raises(TypeError, match="overrides the 'force' role of DTSliding"):
+        sim.run(1)

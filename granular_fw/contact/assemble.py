@@ -80,9 +80,14 @@ class _Layout:
         if slot not in self.on:
             return _absent
         part = self.on[slot]
+        kernel = self.law.kernel(slot, role)
         if poly and role in part.pair_roles:
+            if kernel is not getattr(part, part.kernel_name(role)):
+                raise TypeError(f"{self.law.__name__} overrides the {role!r} role of {part.__name__}, which has an "
+                                f"unequal-sphere form ({part.pair_roles[role]!r}) the override lacks: a polydisperse "
+                                "scene would ignore the override; give all monomers one radius")
             return getattr(part, part.pair_roles[role])
-        return self.law.kernel(slot, role)
+        return kernel
 
 
 def build_pair(law, effects, ledger, params_type=None):
@@ -135,15 +140,17 @@ def build_pair(law, effects, ledger, params_type=None):
 
     def pair(p0, k, touching, hist, dx, dy, dz, dvx, dvy, dvz,
              thix, thiy, thiz, thjx, thjy, thjz, dt, fc, ti, tj, diss, row, ri=0.0, rj=0.0):
+        d2 = dx * dx + dy * dy + dz * dz
         if POLY:
-            p = pair_params(p0, ri, rj)  # r0 -> 2R, contact distance r_i + r_j, every constant at R, mu
             rsum = ri + rj
+            if touching == 0 and d2 > rsum * rsum:
+                return 0  # a listed pair out of reach pays no pair constants
+            p = pair_params(p0, ri, rj)  # r0 -> 2R, contact distance r_i + r_j, every constant at R, mu
         else:
             p = p0
             rsum = 2.0 * p0.r0
-        d2 = dx * dx + dy * dy + dz * dz
-        if touching == 0 and d2 > p.contact_distance_sq:
-            return 0
+            if touching == 0 and d2 > p.contact_distance_sq:
+                return 0
         d = math.sqrt(d2)
         inv_d = 1.0 / d  # one division for the three components
         n = (dx * inv_d, dy * inv_d, dz * inv_d)
