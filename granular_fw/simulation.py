@@ -151,20 +151,14 @@ class Simulation:
             self._rad_arg = np.zeros(1)
 
     def _check_dt(self, dt):
-        """dt (default 0.1 t_c) and its bound scale with the smallest pair's t_c ~ r^(7/6) (T19 Eq. 6 at
-        R = r_min/2, mu = m_min/2: the pair of two smallest monomers has the shortest t_c)."""
+        """dt (default: the law's, 0.1 t_c) and its stable bound, both taken from the law at the smallest
+        pair, two monomers of r_min (``pair_checks.pair_model``: the shortest t_c; the same law the scene
+        checks and the tensile job's time step use), or at r0 where every monomer is larger."""
+        from .pair_checks import pair_model
+
         m = self.model
-        f = (self._rmin / m.radius) ** (7.0 / 6.0) if self._rmin < m.radius else 1.0
-        if dt is None:
-            dt = m.default_dt() * f
-        dt = float(dt)
-        bound = m.max_stable_dt() * f
-        if f == 1.0:
-            return self.integrator.check_dt(dt, m)
-        if not (dt > 0 and dt <= bound):
-            raise ValueError(f"dt = {dt:.4g} s is outside the stable range (0, {bound:.4g}] s of the smallest pair "
-                             f"(r = {self._rmin:.4g} m; default {m.default_dt() * f:.4g} s)")
-        return dt
+        small = pair_model(m, self._rmin) if self._rmin < m.radius else m
+        return self.integrator.check_dt(small.default_dt() if dt is None else float(dt), small)
 
     # ------------------------------------------------------------------ operations after construction
     def _compile_observers(self) -> int:
