@@ -99,7 +99,7 @@ def build_pair(law, effects, ledger, params_type=None):
     L = _Layout(law, effects)
     LEDGER = bool(ledger)
     POLY = params_type is not None
-    pair_params = build_pair_params(law, params_type)[0] if POLY else _absent
+    pair_params = build_pair_params(law, params_type) if POLY else _absent
     DAMPING, T_PTR, T_VEC, R_PTR, TWISTING, POINTERS = L.damping, L.t_ptr, L.t_vec, L.r_ptr, L.twisting, L.pointers
     N_STATE = bool(L.normal.history)
     MIDPOINT = bool(L.normal.midpoint_rule)
@@ -336,7 +336,7 @@ def build_energy(law, effects, params_type=None):
     (with ``params_type``, the polydisperse one: ``energy(p, k, hist, dx, dy, dz, out, ri, rj)``)."""
     L = _Layout(law, effects)
     POLY = params_type is not None
-    pair_params = build_pair_params(law, params_type)[0] if POLY else _absent
+    pair_params = build_pair_params(law, params_type) if POLY else _absent
     T_PTR, T_VEC, R_PTR, TWISTING, POINTERS = L.t_ptr, L.t_vec, L.r_ptr, L.twisting, L.pointers
     N_STATE = bool(L.normal.history)
     C_P, C_N, C_T, C_PHI = L.c_ptr, L.c_n, L.c_t, L.c_phi

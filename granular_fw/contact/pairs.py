@@ -21,7 +21,7 @@ from numba import njit
 _GEOMETRY = {"r0": "2.0 * R", "contact_distance_sq": "(ri + rj) * (ri + rj)"}
 
 
-def _power(base3, base, n, what):
+def _power(base3, base, n):
     """Expression for base^n / 3 as products of s = base3 (= base^3) and base, n an integer."""
     if n == 0:
         return ""
@@ -51,7 +51,7 @@ def build_pair_params(law, params_type):
         a, b = scaling.get(name, (0, 0))
         n3 = _exponent(a, 3, name, "reduced-radius")
         n2 = _exponent(b, 2, name, "reduced-mass")
-        exprs.append(f"p.{name}" + _power("s", "c", n3, name) + _power("smu", "h", n2, name))
+        exprs.append(f"p.{name}" + _power("s", "c", n3) + _power("smu", "h", n2))
     src = (
         "def pair_params(p, ri, rj):\n"
         "    R = ri * rj / (ri + rj)\n"
@@ -67,12 +67,8 @@ def build_pair_params(law, params_type):
     exec(compile(src, f"<pair_params {law.__name__}>", "exec"), glb)
     fn = glb["pair_params"]
     fn.__qualname__ = fn.__name__ = f"pair_params_{law.__name__}"
-    return njit(inline="always")(fn), src
-
-
-def reduced_radius(ri, rj):
-    """R = r_i r_j / (r_i + r_j) [m]."""
-    return ri * rj / (ri + rj)
+    fn.__doc__ = src  # the generated code, for whoever reads the kernel
+    return njit(inline="always")(fn)
 
 
 def check_radii(radii, r0, ratio=None):
