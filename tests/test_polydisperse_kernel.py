@@ -252,3 +252,30 @@ def test_an_overridden_role_without_an_unequal_sphere_form_refuses_polydisperse(
     sim = gf.Simulation([[0, 0, 0], [1.6 * r0, 0, 0]], model=m, radii=[0.6 * r0, r0], contacts=[[0, 1]])
     with pytest.raises(TypeError, match="overrides the 'force' role of DTSliding"):
         sim.run(1)
+
+
+def test_every_pair_constant_equals_the_equivalent_monodisperse_pair():
+    """Each part's declared scaling, checked at once: the pair constants of radii r_i, r_j (pairs.py) equal
+    the constants the law computes for equal monomers of radius 2R and of the density giving m0 = 2 mu
+    (a0, delta0, delta_c, F_c, U_N's scale, k_s, xi_s, k_r, xi_r, R, k_t, phi_t and the Eq. 5 damping)."""
+    from numba import njit
+
+    from granular_fw.contact.pairs import build_pair_params
+
+    m = model(damping_coefficient=0.03)
+    r0 = m.radius
+    make = build_pair_params(type(m), type(m.params()))
+
+    @njit
+    def at(p, ri, rj):
+        return make(p, ri, rj)
+
+    for ri, rj in ((0.3 * r0, 3.0 * r0), (0.7 * r0, 0.7 * r0), (2.0 * r0, 1.3 * r0)):
+        R = ri * rj / (ri + rj)
+        mi, mj = (ICE.density * 4.0 / 3.0 * math.pi * r**3 for r in (ri, rj))
+        rho = 2.0 * mi * mj / (mi + mj) / (4.0 / 3.0 * math.pi * (2.0 * R) ** 3)
+        eq = gf.JKRDominikTielens(material=ICE.evolve(radius=2.0 * R, density=rho), damping_coefficient=0.03).params()
+        got = at(m.params(), ri, rj)
+        for name in eq._fields:
+            want = (ri + rj) ** 2 if name == "contact_distance_sq" else getattr(eq, name)
+            assert getattr(got, name) == pytest.approx(want, rel=1e-12), name
