@@ -57,8 +57,8 @@ def test_pull_off_force_is_three_pi_gamma_R():
     sim = gf.Simulation([[0, 0, 0], [ri + rj - delta, 0, 0]], model=m, radii=[ri, rj], contacts=[[0, 1]],
                         effects={"normal"})
     sim.prime()
-    assert sim.f[0, 0] == pytest.approx(fc, rel=1e-9)  # sphere 0 pulled towards +x
-    assert sim.f[1, 0] == pytest.approx(-fc, rel=1e-9)
+    assert sim.f[0, 0] == pytest.approx(fc, rel=1e-9, abs=0)  # sphere 0 pulled towards +x
+    assert sim.f[1, 0] == pytest.approx(-fc, rel=1e-9, abs=0)
     assert abs(fc / (3.0 * math.pi * ICE.surface_energy * 0.5 * r0) - 1.0) > 0.1
 
 
@@ -137,8 +137,9 @@ def test_sticking_velocity_uses_the_reduced_mass():
 
 
 def test_rolling_yield_torque_of_a_small_sphere_on_a_large_one():
-    """At the rolling yield the torque is k_r R xi_crit = 4 F_c xi_crit with R reduced, so the energy to roll
-    a quarter turn is E_roll = (pi/2) 4 F_c xi_crit = 6 pi^2 gamma R xi_crit (W07 with R = r_i r_j/(r_i + r_j))."""
+    """At the rolling yield the torque is k_r R xi_crit = 4 F_c xi_crit with R reduced (to the small-angle factor
+    cos(phi/2)), so the energy to roll a quarter turn is E_roll = (pi/2) 4 F_c xi_crit = 6 pi^2 gamma R xi_crit
+    (W07 with R = r_i r_j/(r_i + r_j))."""
     m = model(damping_coefficient=0.0)
     r0 = m.radius
     ri, rj = 0.3 * r0, 3.0 * r0
@@ -148,17 +149,23 @@ def test_rolling_yield_torque_of_a_small_sphere_on_a_large_one():
     sim.prime()
     cols = m.history_fields
     k = int(np.flatnonzero(sim.touching)[0])
-    # pointers turned by 0.05 rad in opposite senses about z: |xi| = R |n_i + n_j| > xi_crit
-    a = 0.05
+    # pointers turned in opposite senses about z just past the yield, |xi| = R |n_i + n_j| = 1.001 xi_crit (a
+    # large excess would leave |xi| off xi_crit by the second order of the correction, (Delta/r_i)^2)
+    a = math.asin(1.001 * ICE.critical_rolling_displacement / (2.0 * R))
     sim.hist[k, cols.index("pointer_i_x"):cols.index("pointer_i_x") + 3] = (-math.cos(a), math.sin(a), 0.0)
     sim.hist[k, cols.index("pointer_j_x"):cols.index("pointer_j_x") + 3] = (math.cos(a), math.sin(a), 0.0)
     sim.run(1)
     torque = np.linalg.norm(sim.tau[0])
     xi = ICE.critical_rolling_displacement
     fc = 3.0 * math.pi * ICE.surface_energy * R
-    assert torque == pytest.approx(4.0 * fc * xi, rel=1e-6)
+    # on the yield surface R |n_i + n_j| = 2R sin(phi/2) = xi_crit, and |T| = k_r R^2 |n_i x n_j| =
+    # k_r R xi_crit cos(phi/2) exactly: 4 F_c xi_crit is its small-angle limit (here 1 - cos = 1.1e-4)
+    half = math.asin(xi / (2.0 * R))
+    assert torque == pytest.approx(4.0 * fc * xi * math.cos(half), rel=1e-6, abs=0)
+    assert torque == pytest.approx(4.0 * fc * xi, rel=2e-4, abs=0)
+    assert abs(torque / (4.0 * 3.0 * math.pi * ICE.surface_energy * 0.5 * m.radius * xi) - 1.0) > 0.1  # not at r0/2
     e_roll = 0.5 * math.pi * torque
-    assert e_roll == pytest.approx(6.0 * math.pi**2 * ICE.surface_energy * R * xi, rel=1e-6)
+    assert e_roll == pytest.approx(6.0 * math.pi**2 * ICE.surface_energy * R * xi, rel=2e-4, abs=0)
 
 
 def test_equal_radii_compile_the_monodisperse_kernel_bitwise():
@@ -278,4 +285,4 @@ def test_every_pair_constant_equals_the_equivalent_monodisperse_pair():
         got = at(m.params(), ri, rj)
         for name in eq._fields:
             want = (ri + rj) ** 2 if name == "contact_distance_sq" else getattr(eq, name)
-            assert getattr(got, name) == pytest.approx(want, rel=1e-12), name
+            assert getattr(got, name) == pytest.approx(want, rel=1e-12, abs=0), name
