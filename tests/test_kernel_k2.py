@@ -137,7 +137,7 @@ def test_pointer_length_recovers_from_a_perturbation():
     th = np.full((1, 3), 1e-4)
     n, _ = _spin((1.01, 0.0, 0.0), th, 1)
     e1 = abs(n[0] ** 2 + n[1] ** 2 + n[2] ** 2 - 1.0)
-    assert e1 == pytest.approx(0.75 * 0.0201**2, rel=0.05)
+    assert e1 == pytest.approx(0.75 * 0.0201**2, rel=0.05, abs=0)
     n, _ = _spin((1.01, 0.0, 0.0), th, 6)
     assert abs(math.sqrt(n[0] ** 2 + n[1] ** 2 + n[2] ** 2) - 1.0) <= 2e-16 * 4
 

@@ -47,11 +47,11 @@ R0 = 1e-7
 def test_mean_radii_exact_small_sample():
     r = np.array([1.0, 2.0, 4.0])
     mr = mean_radii(r, contacts=[[0, 1], [1, 2]])
-    assert mr.number_mean == pytest.approx(7 / 3, rel=1e-15)
-    assert mr.r2_over_r1 == pytest.approx(21 / 7, rel=1e-15)
-    assert mr.r3_over_r2 == pytest.approx(73 / 21, rel=1e-15)
-    assert mr.harmonic == pytest.approx(3 / 1.75, rel=1e-15)
-    assert mr.contact_reduced == pytest.approx((2 / 3 + 8 / 6) / 2, rel=1e-15)
+    assert mr.number_mean == pytest.approx(7 / 3, rel=1e-15, abs=0)
+    assert mr.r2_over_r1 == pytest.approx(21 / 7, rel=1e-15, abs=0)
+    assert mr.r3_over_r2 == pytest.approx(73 / 21, rel=1e-15, abs=0)
+    assert mr.harmonic == pytest.approx(3 / 1.75, rel=1e-15, abs=0)
+    assert mr.contact_reduced == pytest.approx((2 / 3 + 8 / 6) / 2, rel=1e-15, abs=0)
     assert math.isnan(mean_radii(r).contact_reduced)
     with pytest.raises(ValueError, match="radii"):
         mean_radii([1.0, -1.0])
@@ -60,8 +60,8 @@ def test_mean_radii_exact_small_sample():
 def test_equal_radii_reduce_to_r0():
     mr = mean_radii(np.full(10, R0), contacts=[[0, 1], [2, 3]])
     for v in (mr.number_mean, mr.r2_over_r1, mr.r3_over_r2, mr.harmonic):
-        assert v == pytest.approx(R0, rel=1e-15)
-    assert mr.contact_reduced == pytest.approx(R0 / 2, rel=1e-15)  # T19 Eq. 2: R = r0 / 2
+        assert v == pytest.approx(R0, rel=1e-15, abs=0)
+    assert mr.contact_reduced == pytest.approx(R0 / 2, rel=1e-15, abs=0)  # T19 Eq. 2: R = r0 / 2
 
 
 @pytest.mark.parametrize("sigma", [0.2, 0.4, 0.6])
@@ -72,10 +72,10 @@ def test_mean_radii_match_lognormal_moments(sigma):
     r = m * np.exp(sigma * np.random.default_rng(0).standard_normal(n))
     got = mean_radii(r)
     exp_ = lognormal_mean_radii(m, sigma)
-    assert exp_.number_mean == pytest.approx(m * math.exp(sigma**2 / 2), rel=1e-14)
-    assert exp_.r2_over_r1 == pytest.approx(m * math.exp(1.5 * sigma**2), rel=1e-14)
-    assert exp_.r3_over_r2 == pytest.approx(m * math.exp(2.5 * sigma**2), rel=1e-14)
-    assert exp_.harmonic == pytest.approx(m * math.exp(-sigma**2 / 2), rel=1e-14)
+    assert exp_.number_mean == pytest.approx(m * math.exp(sigma**2 / 2), rel=1e-14, abs=0)
+    assert exp_.r2_over_r1 == pytest.approx(m * math.exp(1.5 * sigma**2), rel=1e-14, abs=0)
+    assert exp_.r3_over_r2 == pytest.approx(m * math.exp(2.5 * sigma**2), rel=1e-14, abs=0)
+    assert exp_.harmonic == pytest.approx(m * math.exp(-sigma**2 / 2), rel=1e-14, abs=0)
 
     def se(k):
         return math.sqrt(math.expm1(k * k * sigma * sigma) / n)
@@ -92,14 +92,14 @@ def test_gundlach_lognormal_parameters():
     """Mean 2.38 um, s.d. 1.11 um -> sigma^2 = ln(1 + (1.11/2.38)^2), median = mean exp(-sigma^2/2)."""
     med, sig = lognormal_from_mean_sd(GUNDLACH_2018_MEAN, GUNDLACH_2018_SD)
     s2 = math.log(1 + (1.11 / 2.38) ** 2)
-    assert sig == pytest.approx(math.sqrt(s2), rel=1e-14) and sig == pytest.approx(0.4436, abs=1e-4)
-    assert med == pytest.approx(2.38e-6 / math.sqrt(1 + (1.11 / 2.38) ** 2), rel=1e-14)
+    assert sig == pytest.approx(math.sqrt(s2), rel=1e-14, abs=0) and sig == pytest.approx(0.4436, abs=1e-4)
+    assert med == pytest.approx(2.38e-6 / math.sqrt(1 + (1.11 / 2.38) ** 2), rel=1e-14, abs=0)
     assert med == pytest.approx(2.157e-6, abs=1e-9)
     mean, sd = lognormal_mean_sd(med, sig)  # round trip
-    assert mean == pytest.approx(GUNDLACH_2018_MEAN, rel=1e-14) and sd == pytest.approx(GUNDLACH_2018_SD, rel=1e-13)
+    assert mean == pytest.approx(GUNDLACH_2018_MEAN, rel=1e-14, abs=0) and sd == pytest.approx(GUNDLACH_2018_SD, rel=1e-13, abs=0)
     # and a sample of that distribution has that mean and s.d.
     r = med * np.exp(sig * np.random.default_rng(3).standard_normal(400_000))
-    assert r.mean() == pytest.approx(2.38e-6, rel=5e-3) and r.std() == pytest.approx(1.11e-6, rel=1e-2)
+    assert r.mean() == pytest.approx(2.38e-6, rel=5e-3, abs=0) and r.std() == pytest.approx(1.11e-6, rel=1e-2, abs=0)
     assert lognormal_from_mean_sd(1.0, 0.0) == (1.0, 0.0)
     with pytest.raises(ValueError, match="mean radius"):
         lognormal_from_mean_sd(-1.0, 0.1)
@@ -110,8 +110,8 @@ def test_gundlach_lognormal_parameters():
 def test_reduced_radii_and_phi():
     r = np.array([1.0, 3.0, 3.0])
     np.testing.assert_allclose(reduced_radii(r, [[0, 1], [1, 2]]), [0.75, 1.5], rtol=1e-15)
-    assert filling_factor_of(r, 100.0) == pytest.approx(4 / 3 * math.pi * 55 / 100, rel=1e-15)
-    assert filling_factor_of(np.full(7, R0), 1e-18) == pytest.approx(filling_factor(7, R0, 1e-18), rel=1e-14)
+    assert filling_factor_of(r, 100.0) == pytest.approx(4 / 3 * math.pi * 55 / 100, rel=1e-15, abs=0)
+    assert filling_factor_of(np.full(7, R0), 1e-18) == pytest.approx(filling_factor(7, R0, 1e-18), rel=1e-14, abs=0)
     with pytest.raises(ValueError, match="volume"):
         filling_factor_of(r, 0.0)
 
@@ -126,8 +126,8 @@ def test_mass_weighted_rg_two_spheres():
     x = np.array([[0.0, 0, 0], [3.0, 0, 0]])
     r = np.array([1.0, 2.0])
     m1, m2 = 1.0, 8.0
-    assert radius_of_gyration(x, r) == pytest.approx(math.sqrt(m1 * m2 * 9 / (m1 + m2) ** 2), rel=1e-14)
-    assert radius_of_gyration(x, np.ones(2)) == pytest.approx(radius_of_gyration(x), rel=1e-15)
+    assert radius_of_gyration(x, r) == pytest.approx(math.sqrt(m1 * m2 * 9 / (m1 + m2) ** 2), rel=1e-14, abs=0)
+    assert radius_of_gyration(x, np.ones(2)) == pytest.approx(radius_of_gyration(x), rel=1e-15, abs=0)
 
 
 def test_subcluster_rg_weighted_matches_direct():
@@ -217,7 +217,7 @@ def test_h5md_radii_in_metres_read(tmp_path, poly):
         del f["parameters"].attrs["radius_m"]
     back = read_h5md(path)
     np.testing.assert_allclose(back.radii, poly.radii, rtol=1e-15)
-    assert back.radius == pytest.approx(np.median(poly.radii), rel=1e-15)
+    assert back.radius == pytest.approx(np.median(poly.radii), rel=1e-15, abs=0)
 
 
 def test_exports_carry_radii(poly, tmp_path):
@@ -244,7 +244,7 @@ def test_render_draws_each_radius(tmp_path):
     depth, _ = _zbuffer(px, py, pz, np.array([5.0, 15.0]), 100, 80)
     hit = np.isfinite(depth)
     small, big = hit[:, :35].sum(), hit[:, 40:].sum()
-    assert big / small == pytest.approx(9.0, rel=0.05)
+    assert big / small == pytest.approx(9.0, rel=0.05, abs=0)
     agg = generate_bcca(64, R0, seed=1, radius_sigma=0.5)
     from granular_fw.aggregates.render import render_aggregate
 
@@ -319,7 +319,7 @@ def test_scene_passes_radii(tmp_path):
     assert edge > np.ptp(x, axis=0).max()
     sim = scene.build_simulation(cfg, [])  # each monomer's radius, and the smallest pair's dt
     assert sim.polydisperse and np.array_equal(sim.radii, agg.radii) and sim.dt == cfg.time_step()
-    assert sim.filling_factor() == pytest.approx(4 / 3 * np.pi * np.sum(agg.radii**3) / edge**3, rel=1e-12)
+    assert sim.filling_factor() == pytest.approx(4 / 3 * np.pi * np.sum(agg.radii**3) / edge**3, rel=1e-12, abs=0)
     # a radii file of equal radii is a monodisperse scene: the same start cube as no file
     f = tmp_path / "r.txt"
     f.write_text(f"{cfg.radius!r}\n" * 64)

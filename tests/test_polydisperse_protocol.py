@@ -39,11 +39,11 @@ def test_box_edge_and_phi_from_sum_of_cubes():
     cfg = TensileConfig(n=64, radius_sigma=0.4, seed=3, phi_init=0.1)
     r = generate_bcca(64, 1e-7, seed=3, radius_sigma=0.4).radii  # independent of the config's cached one
     v = 4.0 / 3.0 * math.pi * np.sum(r**3)
-    assert cfg.monomer_volume() == pytest.approx(v, rel=1e-14)
+    assert cfg.monomer_volume() == pytest.approx(v, rel=1e-14, abs=0)
     edge = cfg.box_edge()
-    assert edge == pytest.approx((v / 0.1) ** (1.0 / 3.0), rel=1e-14)
+    assert edge == pytest.approx((v / 0.1) ** (1.0 / 3.0), rel=1e-14, abs=0)
     # phi at that edge, the monomers' volume fraction (not N (4/3) pi r0^3 / V)
-    assert gf.physics.filling_factor(64, 1e-7, edge**3, radii=r) == pytest.approx(0.1, rel=1e-13)
+    assert gf.physics.filling_factor(64, 1e-7, edge**3, radii=r) == pytest.approx(0.1, rel=1e-13, abs=0)
     assert abs(gf.physics.filling_factor(64, 1e-7, edge**3) - 0.1) > 0.01
 
 
@@ -59,10 +59,10 @@ def test_box_edge_monodisperse_bitwise_unchanged():
 def test_expected_monomer_volume_is_the_lognormal_moment():
     n, m, s = 4096, 1e-7, 0.4
     assert poly.expected_monomer_volume(n, m, s) == pytest.approx(n * 4 / 3 * math.pi * m**3 * math.exp(4.5 * s * s),
-                                                                  rel=1e-14)
+                                                                  rel=1e-14, abs=0)
     # against 2e5 draws: E[r^3] = m^3 exp(9 s^2 / 2), standard error ~ 0.3 %
     r = lognormal_radii(200_000, m, s, np.random.default_rng(5))
-    assert np.mean(r**3) * n * 4 / 3 * math.pi == pytest.approx(poly.expected_monomer_volume(n, m, s), rel=0.02)
+    assert np.mean(r**3) * n * 4 / 3 * math.pi == pytest.approx(poly.expected_monomer_volume(n, m, s), rel=0.02, abs=0)
     cfg = TensileConfig(n=n, radius_sigma=s)
     assert cfg.monomer_volume(expected=True) == poly.expected_monomer_volume(n, m, s)
 
@@ -73,7 +73,7 @@ def test_start_filling_factor_uses_the_radii():
 
     cfg = TensileConfig(n=64, radius_sigma=0.4, seed=2)
     agg, _, edge = start_cube(cfg)
-    assert start_filling_factor(cfg) == pytest.approx(4 / 3 * math.pi * np.sum(agg.radii**3) / edge**3, rel=1e-13)
+    assert start_filling_factor(cfg) == pytest.approx(4 / 3 * math.pi * np.sum(agg.radii**3) / edge**3, rel=1e-13, abs=0)
 
 
 # ------------------------------------------------------------------------------------------ the scales
@@ -82,25 +82,25 @@ def test_distribution_scales_against_closed_forms():
     s = cfg.scales()
     agg = generate_bcca(256, 1e-7, seed=4, radius_sigma=0.4)
     rc = 2.0 * np.mean(reduced_radii(agg.radii, agg.contacts))
-    assert s.contact_radius == pytest.approx(rc, rel=1e-14)
+    assert s.contact_radius == pytest.approx(rc, rel=1e-14, abs=0)
     # t_c (T19 Eq. 6 ~ r^(7/6)) and c_s,eff (Eq. 10 ~ 1/r) at r_c
     d0 = derived(ICE)
-    assert s.collision_time() == pytest.approx(d0.collision_time * (rc / 1e-7) ** (7 / 6), rel=1e-12)
-    assert s.network_sound_speed(0.1) == pytest.approx(21.7656 * 0.1 * 1e-7 / rc, rel=1e-4)
-    assert cfg.sound_speed() == pytest.approx(s.network_sound_speed(0.1), rel=1e-14)
+    assert s.collision_time() == pytest.approx(d0.collision_time * (rc / 1e-7) ** (7 / 6), rel=1e-12, abs=0)
+    assert s.network_sound_speed(0.1) == pytest.approx(21.7656 * 0.1 * 1e-7 / rc, rel=1e-4, abs=0)
+    assert cfg.sound_speed() == pytest.approx(s.network_sound_speed(0.1), rel=1e-14, abs=0)
     # E_break ~ F_c delta_c ~ R^(4/3) at r_c
-    assert s.contact_breaking_energy() == pytest.approx(d0.breaking_energy * (rc / 1e-7) ** (4 / 3), rel=1e-12)
+    assert s.contact_breaking_energy() == pytest.approx(d0.breaking_energy * (rc / 1e-7) ** (4 / 3), rel=1e-12, abs=0)
     # v_break: the two largest monomers, sqrt(E_break(R) / mu) by hand
     r = np.sort(agg.radii)
     assert s.weakest_pair == (r[-2], r[-1])
-    assert s.breaking_speed() == pytest.approx(_jkr_break_speed(r[-2], r[-1]), rel=1e-6)
+    assert s.breaking_speed() == pytest.approx(_jkr_break_speed(r[-2], r[-1]), rel=1e-6, abs=0)
     # dt: 0.1 t_c of two monomers of r_min
-    assert cfg.time_step() == pytest.approx(0.1 * d0.collision_time * (r[0] / 1e-7) ** (7 / 6), rel=1e-12)
+    assert cfg.time_step() == pytest.approx(0.1 * d0.collision_time * (r[0] / 1e-7) ** (7 / 6), rel=1e-12, abs=0)
 
 
 def test_breaking_speed_of_equal_pair_is_the_law_s():
     law = gf.JKRDominikTielens(material="ice")
-    assert _jkr_break_speed(1e-7, 1e-7) == pytest.approx(law.breaking_speed(), rel=1e-6)
+    assert _jkr_break_speed(1e-7, 1e-7) == pytest.approx(law.breaking_speed(), rel=1e-6, abs=0)
 
 
 def test_weakest_pair_is_the_two_largest():
@@ -115,7 +115,7 @@ def test_default_boundary_speed_from_the_distribution():
     cfg = TensileConfig(n=256, radius_sigma=0.6, seed=1)
     s = cfg.scales()
     v, why = cfg.boundary_speed_rule()
-    assert v == pytest.approx(min(0.2 * s.network_sound_speed(0.1), 0.3 * s.breaking_speed()), rel=1e-14)
+    assert v == pytest.approx(min(0.2 * s.network_sound_speed(0.1), 0.3 * s.breaking_speed()), rel=1e-14, abs=0)
     assert why in ("sound speed", "breaking speed")
     mono = TensileConfig(n=256)
     # the largest monomers break at a lower speed than the median pair
@@ -131,7 +131,7 @@ def test_stages_take_the_scales():
     assert _law(Compress(targets=0.1), sim) is sim.model
     edge = cfg.box_edge()
     r = Compress.strain_rate_law(s, 0.05, edge, 1e-4, 1.0)
-    assert r == pytest.approx(min(1e-4 / s.collision_time(), 2.0 * float(s.network_sound_speed(0.05)) / edge), rel=1e-14)
+    assert r == pytest.approx(min(1e-4 / s.collision_time(), 2.0 * float(s.network_sound_speed(0.05)) / edge), rel=1e-14, abs=0)
 
 
 def test_kinetic_energy_per_monomer_uses_each_mass():
@@ -141,7 +141,7 @@ def test_kinetic_energy_per_monomer_uses_each_mass():
     v, w = rng.normal(size=(16, 3)), 1e7 * rng.normal(size=(16, 3))
     sim = types.SimpleNamespace(polydisperse=True, radii=r, masses=m, v=v, w=w, n=16)
     hand = sum(0.5 * m[i] * v[i] @ v[i] + 0.5 * 0.4 * m[i] * r[i] ** 2 * w[i] @ w[i] for i in range(16)) / 16
-    assert poly.kinetic_energy_per_monomer(sim) == pytest.approx(hand, rel=1e-13)
+    assert poly.kinetic_energy_per_monomer(sim) == pytest.approx(hand, rel=1e-13, abs=0)
     mono = types.SimpleNamespace(polydisperse=False, n=4, kinetic_energies=lambda: {"a": 2.0, "b": 6.0})
     assert poly.kinetic_energy_per_monomer(mono) == 2.0
 
@@ -153,14 +153,14 @@ def test_mean_radius_eq33_and_eq31_by_hand():
     eq33, eq31 = poly.mean_radius_predictions(cfg, radii, 0.1)
     for k, r in radii.items():
         f_c = 3.0 * math.pi * GAMMA * (r / 2.0)  # T19 Eq. 3 with R = r/2
-        assert eq33[k] == pytest.approx(0.12 * f_c / r**2 * 0.1**1.8, rel=1e-12)
-        assert eq31[k] == pytest.approx(6e5 * (GAMMA / 0.1) * (0.1e-6 / r) * 0.1**1.8, rel=1e-12)
-    assert eq33["median"] == pytest.approx(8.96e3, rel=1e-3)  # model_spec G.6 at phi = 0.1
+        assert eq33[k] == pytest.approx(0.12 * f_c / r**2 * 0.1**1.8, rel=1e-12, abs=0)
+        assert eq31[k] == pytest.approx(6e5 * (GAMMA / 0.1) * (0.1e-6 / r) * 0.1**1.8, rel=1e-12, abs=0)
+    assert eq33["median"] == pytest.approx(8.96e3, rel=1e-3, abs=0)  # model_spec G.6 at phi = 0.1
     # materials (the material command) gives the same numbers
     from granular_fw.materials import mean_radius_strengths
 
     a, b = mean_radius_strengths(ICE, radii, 0.1)
-    assert a == pytest.approx(eq33, rel=1e-12) and b == pytest.approx(eq31, rel=1e-12)
+    assert a == pytest.approx(eq33, rel=1e-12, abs=0) and b == pytest.approx(eq31, rel=1e-12, abs=0)
 
 
 def test_results_entries_keys_and_ratios():
@@ -170,8 +170,8 @@ def test_results_entries_keys_and_ratios():
     stretch = types.SimpleNamespace(phi_init=0.1, contact_radius_start=1.07e-7)
     res = poly.results_entries(cfg, sim, stretch, 5000.0)
     assert set(res["mean_radii_m"]) == set(poly.MEAN_RADIUS_KEYS)
-    assert res["mean_radii_m"]["number_mean"] == pytest.approx(np.mean(agg.radii), rel=1e-14)
-    assert res["mean_radii_m"]["r3_over_r2"] == pytest.approx(np.sum(agg.radii**3) / np.sum(agg.radii**2), rel=1e-13)
+    assert res["mean_radii_m"]["number_mean"] == pytest.approx(np.mean(agg.radii), rel=1e-14, abs=0)
+    assert res["mean_radii_m"]["r3_over_r2"] == pytest.approx(np.sum(agg.radii**3) / np.sum(agg.radii**2), rel=1e-13, abs=0)
     assert res["mean_radii_m"]["contact_reduced_x2"] == 1.07e-7
     for k in poly.MEAN_RADIUS_KEYS:
         assert res["ratio_coarse_to_eq33_by_mean_radius"][k] == pytest.approx(5000.0 / res["eq33_by_mean_radius_Pa"][k])
@@ -224,8 +224,8 @@ def test_validity_checked_at_the_smallest_and_largest_pair():
     info = checks.check_model_validity(m, radii=[0.3 * r0, r0, 3 * r0])
     c = derived(ICE)
     # delta0 / R ~ R^(-2/3): larger at the smallest pair
-    assert info["smallest_pair_delta0_over_R"] == pytest.approx(c.delta0 / c.reduced_radius * 0.3 ** (-2 / 3), rel=1e-12)
-    assert info["largest_pair_delta0_over_R"] == pytest.approx(c.delta0 / c.reduced_radius * 3 ** (-2 / 3), rel=1e-12)
+    assert info["smallest_pair_delta0_over_R"] == pytest.approx(c.delta0 / c.reduced_radius * 0.3 ** (-2 / 3), rel=1e-12, abs=0)
+    assert info["largest_pair_delta0_over_R"] == pytest.approx(c.delta0 / c.reduced_radius * 3 ** (-2 / 3), rel=1e-12, abs=0)
     # xi_crit = 60 A: below a0 = 124 A of the reference pair, above a0 (0.1)^(2/3) = 27 A of a 0.1 r0 pair
     wide = gf.JKRDominikTielens(material=material("ice", critical_rolling_displacement=6e-9))
     checks.check_model_validity(wide)

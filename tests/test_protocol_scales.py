@@ -31,12 +31,12 @@ def test_measured_scales_of_jkr_dt_are_t19s():
         m = JKR(material=mat)
         c = m.constants
         assert ComposedContactModel.rolling_barrier_energy(m) == pytest.approx(
-            6 * math.pi**2 * m.material.surface_energy * c.r0 * c.xi_roll_crit, rel=1e-12)
+            6 * math.pi**2 * m.material.surface_energy * c.r0 * c.xi_roll_crit, rel=1e-12, abs=0)
         e, f = scales.pull_off(m)
-        assert e == pytest.approx(1.5425853 * c.critical_force * c.delta_c, rel=1e-5)  # trapezoid, sqrt at the break
-        assert f == pytest.approx(c.critical_force, rel=1e-7)
+        assert e == pytest.approx(1.5425853 * c.critical_force * c.delta_c, rel=1e-5, abs=0)  # trapezoid, sqrt at the break
+        assert f == pytest.approx(c.critical_force, rel=1e-7, abs=0)
         # and the generic t_c, sqrt((m0/2) / k_eq), is Eq. 6 with 0.9536 for its 0.95
-        assert ComposedContactModel.collision_time(m) / m.collision_time() == pytest.approx(0.95364 / 0.95, rel=1e-5)
+        assert ComposedContactModel.collision_time(m) / m.collision_time() == pytest.approx(0.95364 / 0.95, rel=1e-5, abs=0)
 
 
 # ------------------------------------------------------------------ a Hertz law composed from parts
@@ -56,20 +56,20 @@ def test_hertz_law_from_parts_derives_its_own_tc_and_dt():
     a_eq = (3 * math.pi * mat.surface_energy * R**2 / e_star) ** (1 / 3)
     mass = 4 / 3 * math.pi * mat.radius**3 * mat.density
     tc = math.sqrt(0.5 * mass / (2 * e_star * a_eq))
-    assert m.collision_time() == pytest.approx(tc, rel=1e-12)
-    assert m.default_dt() == pytest.approx(0.1 * tc, rel=1e-12)
+    assert m.collision_time() == pytest.approx(tc, rel=1e-12, abs=0)
+    assert m.default_dt() == pytest.approx(0.1 * tc, rel=1e-12, abs=0)
     assert abs(m.collision_time() / m.constants.collision_time - 1) > 0.05  # not the JKR t_c (0.93 of it)
     assert m.default_dt() < m.max_stable_dt()
     # its breaking energy, measured along its normal part, is DMT's (8/5) F_a delta_eq; its c_s,eff the DT rolling's
     f_a = 4 * math.pi * mat.surface_energy * R
     d_eq = a_eq**2 / R
-    assert m.contact_breaking_energy() == pytest.approx(1.6 * f_a * d_eq, rel=1e-6)
-    assert m.breaking_speed() == pytest.approx(math.sqrt(2 * 1.6 * f_a * d_eq / mass), rel=1e-6)
-    assert m.network_sound_speed(0.1) == pytest.approx(JKR(material="ice").network_sound_speed(0.1), rel=1e-12)
+    assert m.contact_breaking_energy() == pytest.approx(1.6 * f_a * d_eq, rel=1e-6, abs=0)
+    assert m.breaking_speed() == pytest.approx(math.sqrt(2 * 1.6 * f_a * d_eq / mass), rel=1e-6, abs=0)
+    assert m.network_sound_speed(0.1) == pytest.approx(JKR(material="ice").network_sound_speed(0.1), rel=1e-12, abs=0)
     # the DMT plugin's closed form is the same measurement
     p = dmt.DMTMindlin(material="ice")
-    assert p.contact_breaking_energy() == pytest.approx(scales.pull_off(p)[0], rel=1e-6)
-    assert p.collision_time() == pytest.approx(ComposedContactModel.collision_time(p), rel=1e-14)
+    assert p.contact_breaking_energy() == pytest.approx(scales.pull_off(p)[0], rel=1e-6, abs=0)
+    assert p.collision_time() == pytest.approx(ComposedContactModel.collision_time(p), rel=1e-14, abs=0)
 
 
 def test_a_normal_part_without_stiffness_names_the_method():
@@ -137,25 +137,25 @@ register("contact_models", "soft_roll_role_test", SoftTorqueJKR, clobber=True)
 def test_softer_rolling_gets_its_own_sound_speed_and_v_b(cls):
     parent, soft = JKR(material="ice"), cls(material="ice")
     assert not cls.shipped("rolling") and cls.shipped("normal") and JKR.shipped("rolling")
-    assert soft.rolling_barrier_energy() == pytest.approx(0.1 * parent.rolling_barrier_energy(), rel=1e-12)
+    assert soft.rolling_barrier_energy() == pytest.approx(0.1 * parent.rolling_barrier_energy(), rel=1e-12, abs=0)
     for phi in (0.1, 0.3):
-        assert soft.network_sound_speed(phi) == pytest.approx(parent.network_sound_speed(phi) / math.sqrt(10), rel=1e-12)
+        assert soft.network_sound_speed(phi) == pytest.approx(parent.network_sound_speed(phi) / math.sqrt(10), rel=1e-12, abs=0)
         assert soft.compressive_strength_prediction(phi) == pytest.approx(
-            0.1 * parent.compressive_strength_prediction(phi), rel=1e-12)
+            0.1 * parent.compressive_strength_prediction(phi), rel=1e-12, abs=0)
         assert soft.tensile_strength_prediction(phi) == parent.tensile_strength_prediction(phi)  # F_c unchanged
     # the normal part is T19's: t_c, dt, E_break are the closed forms, bitwise
     assert (soft.collision_time(), soft.default_dt(), soft.contact_breaking_energy()) == (
         parent.collision_time(), parent.default_dt(), parent.contact_breaking_energy())
     # the default v_b scales with its own c_s,eff: 0.2 of it, not 0.2 sqrt(10) = 0.63 (and no warning)
     cfg, ref = TensileConfig(contact_model=cls.name), TensileConfig()
-    assert cfg.resolved_boundary_speed() == pytest.approx(ref.resolved_boundary_speed() / math.sqrt(10), rel=1e-12)
+    assert cfg.resolved_boundary_speed() == pytest.approx(ref.resolved_boundary_speed() / math.sqrt(10), rel=1e-12, abs=0)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert cfg.check() == pytest.approx(DEFAULT_SOUND_RATIO, rel=1e-12)
+        assert cfg.check() == pytest.approx(DEFAULT_SOUND_RATIO, rel=1e-12, abs=0)
     # the parent's v_b on the soft law is 0.63 c_s,eff: not quasi-static, and it says so
     with pytest.warns(UserWarning, match="not quasi-static"):
         assert TensileConfig(contact_model=cls.name, boundary_speed=ref.resolved_boundary_speed()).check() == \
-            pytest.approx(0.2 * math.sqrt(10), rel=1e-12)
+            pytest.approx(0.2 * math.sqrt(10), rel=1e-12, abs=0)
 
 
 def test_quasi_static_needs_both_checks():
@@ -211,7 +211,7 @@ def test_plugin_law_without_sound_speed_gets_a_clear_error(tmp_path, capsys):
 
     with pytest.raises(MissingScaleError, match=r"NoSoundLaw gives no network_sound_speed\(phi\)"):
         TensileConfig(contact_model="no_sound_test").check()
-    assert NoSoundLaw().collision_time() == pytest.approx(1e-10, rel=1e-15)  # 10 default_dt, the base's rule
+    assert NoSoundLaw().collision_time() == pytest.approx(1e-10, rel=1e-15, abs=0)  # 10 default_dt, the base's rule
     rc = main(["tensile", "--model", "no_sound_test", "--n", "32", "--out", str(tmp_path / "x.h5")])
     err = capsys.readouterr().err
     assert rc != 0
@@ -234,7 +234,7 @@ def test_default_speeds_satisfy_the_runs_own_checks(mat, r0, phi):
     m = cfg.model()
     cs, vb = m.network_sound_speed(phi), m.breaking_speed()
     v = cfg.resolved_boundary_speed()
-    assert v == pytest.approx(min(DEFAULT_SOUND_RATIO * cs, DEFAULT_BREAKING_RATIO * vb), rel=1e-15)
+    assert v == pytest.approx(min(DEFAULT_SOUND_RATIO * cs, DEFAULT_BREAKING_RATIO * vb), rel=1e-15, abs=0)
     assert v <= 0.3 * cs and v <= Stretch.BREAKING_SPEED_RATIO * vb
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -277,9 +277,9 @@ def test_the_throttle_steers_by_the_kinetic_energy():
     assert st.throttle == 1.0
     for _ in range(3):
         st.steer(2.0)
-    assert st.throttle == pytest.approx(0.8**3, rel=1e-15) and st.min_throttle == st.throttle
+    assert st.throttle == pytest.approx(0.8**3, rel=1e-15, abs=0) and st.min_throttle == st.throttle
     st.steer(0.1)
-    assert st.throttle == pytest.approx(0.8**3 / 0.95, rel=1e-15)
+    assert st.throttle == pytest.approx(0.8**3 / 0.95, rel=1e-15, abs=0)
     for _ in range(200):
         st.steer(5.0)
     assert st.throttle == Compress.THROTTLE_MIN
@@ -307,7 +307,7 @@ def test_dense_silicate_runs_static_with_no_warning(tmp_path):
         res = run_tensile(cfg, out=str(tmp_path / "s.h5md"), plots=False)
     assert not [w for w in seen if issubclass(w.category, UserWarning)], [str(w.message) for w in seen]
     assert res["quasi_static"] is True
-    assert res["boundary_speed_over_breaking_speed"] == pytest.approx(DEFAULT_BREAKING_RATIO, rel=1e-12)
+    assert res["boundary_speed_over_breaking_speed"] == pytest.approx(DEFAULT_BREAKING_RATIO, rel=1e-12, abs=0)
     assert 0 < res["compression_max_kinetic_over_breaking_spanning"] < Compress.STATIC_KINETIC_RATIO
     assert res["compression_min_throttle"] < 1.0  # the kinetic energy did steer the face here
     assert math.isfinite(res["tensile_strength_Pa"]) and res["tensile_strength_Pa"] > 0
